@@ -4,9 +4,10 @@ The question every check answers is the one the caller's re-check asks: is every
 ``margin_m`` from every scene point? Representations are chosen so the answer is never wrong in the unsafe
 direction and is exact where it matters (near obstacles):
 
-- :class:`ObjectModel` — the object's cloud (object frame) and a **sphere set fitted to it**: the points are
-  clustered on a voxel grid sized to give about ``n_spheres`` clusters; each sphere is its cluster's bounding
-  box centre with the radius of its farthest point. A cloud larger than ``max_points`` is replaced by its voxel
+- :class:`ObjectModel` — the object's cloud (object frame) and a **two-level sphere tree fitted to it**: the
+  points are clustered on a voxel grid sized to give about ``n_spheres`` clusters, and each cluster into its
+  half-size octant cells; each sphere is its cluster's bounding-box centre with the radius of its farthest point.
+  A cloud larger than ``max_points`` is replaced by its voxel
   centres; the voxel half-diagonal is then added to the margin (conservative).
 - :class:`SceneModel` — the scene's points cropped to where the object can reach (the workspace grown by the
   object's radius and the largest clearance ever reported), voxel-downsampled only when more than
@@ -16,7 +17,9 @@ direction and is exact where it matters (near obstacles):
   narrow phase).
 - :class:`CollisionChecker` — clearance of poses: per sphere the grid bound, then (only where that bound is
   below what the caller needs) the exact centre distance from the k-d tree, then (only for spheres still below)
-  the exact distance of each of their points. The result is a lower bound on the true point clearance, exact
+  the same for their fine spheres, then (only for fine spheres still below) the exact distance of each of their
+  points. ``exact=False`` stops at the fine spheres: a cheaper, still conservative clearance for the search.
+  The result is a lower bound on the true point clearance, exact
   whenever it is below ``need``. Vectorised over many poses at once (a motion's samples are checked together).
 
 :class:`FclCollisionChecker` is the python-fcl form of the same test (the sphere set as ``fcl.Sphere`` objects
@@ -80,13 +83,23 @@ def downsample_to(points: np.ndarray, max_points: int, start_voxel_m: float) -> 
 
 @dataclass
 class ObjectModel:
-    """The moving object in its own frame: points, the fitted sphere set, and derived sizes."""
+    """The moving object in its own frame: points and a two-level sphere tree fitted to them.
+
+    Level 1 (``centers``/``radii``, about ``n_spheres``) clusters the points on a voxel grid; level 2
+    (``fine_centers``/``fine_radii``) splits every level-1 cell into the (up to 8) half-size cells of the same
+    grid, so each fine sphere belongs to exactly one coarse sphere. Points are stored grouped by coarse sphere
+    (``order``/``offsets``) and, within it, by fine sphere (``fine_offsets``, also into ``order``).
+    """
 
     points: np.ndarray  # (N, 3) object frame
     centers: np.ndarray  # (K, 3) sphere centres
     radii: np.ndarray  # (K,)
-    order: np.ndarray  # point indices grouped by sphere
+    order: np.ndarray  # point indices grouped by sphere, and by fine sphere within each sphere
     offsets: np.ndarray  # (K + 1,) start of each sphere's points in ``order``
+    fine_centers: np.ndarray  # (F, 3)
+    fine_radii: np.ndarray  # (F,)
+    fine_offsets: np.ndarray  # (F + 1,) start of each fine sphere's points in ``order``
+    children: np.ndarray  # (K + 1,) start of each sphere's fine spheres (fine spheres are grouped by sphere)
     inflation_m: float = 0.0  # distance every raw point is within of ``points`` (0 unless downsampled)
     radius_m: float = field(init=False)  # max |p| over raw points: bounds how far rotation moves a point
     size_m: float = field(init=False)  # bounding-box diagonal
@@ -101,19 +114,28 @@ class ObjectModel:
 
     @classmethod
     def from_points(cls, points: np.ndarray, n_spheres: int = 64, max_points: int = 4096) -> ObjectModel:
-        """Fit the sphere set to a cloud (object frame, ``(N, 3)``, finite, N ≥ 1)."""
+        """Fit the sphere tree to a cloud (object frame, ``(N, 3)``, finite, N ≥ 1)."""
         pts = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         extent = pts.max(axis=0) - pts.min(axis=0)
         size = float(np.linalg.norm(extent))
         pts, inflation, _ = downsample_to(pts, max_points, max(size / 256.0, 1e-4))
-        centers, radii, order, offsets = fit_spheres(pts, n_spheres)
-        return cls(pts, centers, radii, order, offsets, inflation_m=inflation)
+        return cls(pts, *fit_sphere_tree(pts, n_spheres), inflation_m=inflation)
 
 
-def fit_spheres(points: np.ndarray, n_spheres: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Cluster points on a voxel grid with at most ``n_spheres`` occupied cells; one bounding sphere per cluster.
+def _bounding_spheres(grouped: np.ndarray, offsets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre (box centre) and radius (farthest member) of each contiguous group of ``grouped`` points."""
+    cmin = np.minimum.reduceat(grouped, offsets[:-1], axis=0)
+    cmax = np.maximum.reduceat(grouped, offsets[:-1], axis=0)
+    centers = 0.5 * (cmin + cmax)
+    dist = np.linalg.norm(grouped - np.repeat(centers, np.diff(offsets), axis=0), axis=1)
+    return centers, np.maximum.reduceat(dist, offsets[:-1])
 
-    Returns centres ``(K, 3)``, radii ``(K,)``, the point order grouped by cluster and the cluster offsets.
+
+def fit_sphere_tree(points: np.ndarray, n_spheres: int):
+    """Cluster points on a voxel grid with at most ``n_spheres`` occupied cells, and each cell into its octants.
+
+    Returns ``(centers, radii, order, offsets, fine_centers, fine_radii, fine_offsets, children)`` as stored by
+    :class:`ObjectModel`.
     """
     n_spheres = max(1, int(n_spheres))
     lo, hi = points.min(axis=0), points.max(axis=0)
@@ -123,9 +145,9 @@ def fit_spheres(points: np.ndarray, n_spheres: int) -> tuple[np.ndarray, np.ndar
     best = None
     for _ in range(60):
         _, keys = voxel_keys(points, lo, voxel)
-        uniq, inverse = np.unique(keys, return_inverse=True)
+        uniq = np.unique(keys)
         if len(uniq) <= n_spheres:
-            best = inverse
+            best = voxel
             if len(uniq) >= 0.8 * n_spheres or len(uniq) == len(points):
                 break
             voxel *= 0.92
@@ -133,20 +155,25 @@ def fit_spheres(points: np.ndarray, n_spheres: int) -> tuple[np.ndarray, np.ndar
             if best is not None:
                 break
             voxel *= 1.1
-    if best is None:  # pragma: no cover - 60 growth steps always reach one cell
-        best = np.zeros(len(points), dtype=np.int64)
-    inverse = best
-    k = int(inverse.max()) + 1
-    order = np.argsort(inverse, kind="stable")
-    counts = np.bincount(inverse, minlength=k)
-    offsets = np.concatenate([[0], np.cumsum(counts)])
+    voxel = best if best is not None else voxel  # 60 growth steps always reach one cell
+    # Fine cells of half the size on the same origin: a fine cell lies inside exactly one coarse cell.
+    fine_cells = np.floor((points - lo) / (0.5 * voxel)).astype(np.int64)
+    coarse_cells = fine_cells // 2
+    dims = fine_cells.max(axis=0) + 1
+    coarse_key = (coarse_cells[:, 0] * dims[1] + coarse_cells[:, 1]) * dims[2] + coarse_cells[:, 2]
+    fine_key = (fine_cells[:, 0] * dims[1] + fine_cells[:, 1]) * dims[2] + fine_cells[:, 2]
+    coarse_inv = np.unique(coarse_key, return_inverse=True)[1].ravel()
+    order = np.lexsort((fine_key, coarse_inv))
     grouped = points[order]
-    cmin = np.minimum.reduceat(grouped, offsets[:-1], axis=0)
-    cmax = np.maximum.reduceat(grouped, offsets[:-1], axis=0)
-    centers = 0.5 * (cmin + cmax)
-    dist = np.linalg.norm(grouped - np.repeat(centers, counts, axis=0), axis=1)
-    radii = np.maximum.reduceat(dist, offsets[:-1])
-    return centers, radii, order, offsets
+    counts = np.bincount(coarse_inv)
+    offsets = np.concatenate([[0], np.cumsum(counts)])
+    fk = fine_key[order]
+    fine_starts = np.flatnonzero(np.concatenate([[True], fk[1:] != fk[:-1]]))
+    fine_offsets = np.concatenate([fine_starts, [len(points)]])
+    centers, radii = _bounding_spheres(grouped, offsets)
+    fine_centers, fine_radii = _bounding_spheres(grouped, fine_offsets)
+    children = np.searchsorted(fine_starts, offsets)  # fine cells never straddle coarse ones
+    return centers, radii, order, offsets, fine_centers, fine_radii, fine_offsets, children
 
 
 # --------------------------------------------------------------------------------------------------- scene
@@ -223,6 +250,15 @@ class SceneModel:
         return self._flat[idx @ self._strides]
 
 
+def _expand(offsets: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Every member index ``offsets[g] .. offsets[g + 1] - 1`` of each group in ``groups``, concatenated, and
+    where each group's members start in the result (no Python loop over groups)."""
+    counts = offsets[groups + 1] - offsets[groups]
+    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
+    within = np.arange(int(counts.sum())) - np.repeat(starts, counts)
+    return np.repeat(offsets[groups], counts) + within, starts
+
+
 # --------------------------------------------------------------------------------------------------- checker
 
 
@@ -230,15 +266,15 @@ class CollisionChecker:
     """Clearance of object poses against the scene: ``min over object points of (distance to scene) − margin``.
 
     ``clearance(poses, need)`` returns, per pose, a lower bound on that value, capped at the scene's
-    ``clearance_cap_m``, and exact (for the represented point sets) whenever it is below
+    ``clearance_cap_m``, and (with ``exact=True``) exact for the represented point sets whenever it is below
     ``min(need, point_need_cap_m)`` — so validity at a threshold ≤ ``point_need_cap_m`` is decided exactly.
-    ``checks`` counts poses evaluated.
+    With ``exact=False`` refinement stops at the fine spheres (see :meth:`coarse`). ``checks`` counts poses.
     """
 
     provides_clearance = True
 
     def __init__(self, obj: ObjectModel, scene: SceneModel, margin_m: float, *, sphere_need_cap_m: float = 0.02,
-                 point_need_cap_m: float = 0.003) -> None:
+                 point_need_cap_m: float = 0.003, exact: bool = True) -> None:
         self.object = obj
         self.scene = scene
         self.margin_m = float(margin_m)
@@ -246,12 +282,21 @@ class CollisionChecker:
         self.inflation_m = self.margin_m + obj.inflation_m + scene.inflation_m
         self.cap = scene.clearance_cap_m
         self._radii = obj.radii + self.inflation_m
+        self._fine_radii = obj.fine_radii + self.inflation_m
         # A k-d tree query costs more the farther it may search (measured: 2048 points, 0.6 ms within 5 mm,
         # 2.7 ms within 5 cm, 60 ms within 20 cm), so refinement stops at these clearances: beyond them the
         # coarser bound is returned, which only makes a motion check split once more.
         self.sphere_need_cap_m = float(sphere_need_cap_m)
         self.point_need_cap_m = float(point_need_cap_m)
+        # exact=False stops at the fine spheres: still a lower bound on the clearance (so never wrong in the unsafe
+        # direction), within a fine sphere's radius of the exact value, and several times cheaper near obstacles.
+        self.exact = bool(exact)
         self.checks = 0
+
+    def coarse(self) -> CollisionChecker:
+        """The same test stopping at the fine spheres (``exact=False``), sharing the object and scene models."""
+        return CollisionChecker(self.object, self.scene, self.margin_m, sphere_need_cap_m=self.sphere_need_cap_m,
+                                point_need_cap_m=self.point_need_cap_m, exact=False)
 
     def clearance(self, poses: np.ndarray, need: float) -> np.ndarray:
         poses = as_poses(poses)
@@ -276,19 +321,30 @@ class CollisionChecker:
             bound[pp, kk] = np.maximum(bound[pp, kk], exact)
             still = exact < point_need
             if still.any():
-                bound[pp[still], kk[still]] = self._point_clearance(pp[still], kk[still], rot, trans, point_need)
+                bound[pp[still], kk[still]] = self._fine_clearance(pp[still], kk[still], rot, trans, point_need)
         return np.minimum(bound.min(axis=1), self.cap)
 
-    def _point_clearance(self, pp, kk, rot, trans, need) -> np.ndarray:
-        """Exact clearance (capped at ``need``) of the points of sphere ``kk[i]`` at pose ``pp[i]``, per pair."""
+    def _fine_clearance(self, pp, kk, rot, trans, need) -> np.ndarray:
+        """Clearance (exact below ``need``) of sphere ``kk[i]`` at pose ``pp[i]``, per pair, via its fine spheres."""
         obj = self.object
-        counts = obj.offsets[kk + 1] - obj.offsets[kk]
-        starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-        total = int(counts.sum())
-        # Index of every point of every pair, without a Python loop over pairs.
-        within = np.arange(total) - np.repeat(starts, counts)
-        point_idx = obj.order[np.repeat(obj.offsets[kk], counts) + within]
-        pose_idx = np.repeat(pp, counts)
+        fine, starts = _expand(obj.children, kk)
+        pose_idx = np.repeat(pp, np.diff(np.append(starts, len(fine))))
+        world = np.einsum("nij,nj->ni", rot[pose_idx], obj.fine_centers[fine]) + trans[pose_idx]
+        radii = self._fine_radii[fine]
+        ub = need + radii
+        d, _ = self.scene.tree.query(world, k=1, distance_upper_bound=float(ub.max()))
+        exact = np.where(d >= ub, need, d - radii)
+        still = exact < need
+        if self.exact and still.any():
+            exact[still] = self._point_clearance(pose_idx[still], fine[still], rot, trans, need)
+        return np.minimum.reduceat(exact, starts)
+
+    def _point_clearance(self, pp, ff, rot, trans, need) -> np.ndarray:
+        """Exact clearance (capped at ``need``) of the points of fine sphere ``ff[i]`` at pose ``pp[i]``, per pair."""
+        obj = self.object
+        positions, starts = _expand(obj.fine_offsets, ff)
+        point_idx = obj.order[positions]
+        pose_idx = np.repeat(pp, np.diff(np.append(starts, len(positions))))
         world = np.einsum("nij,nj->ni", rot[pose_idx], obj.points[point_idx]) + trans[pose_idx]
         ub = need + self.inflation_m
         d, _ = self.scene.tree.query(world, k=1, distance_upper_bound=ub)

@@ -8,8 +8,10 @@ Order of work for one request (all under one time budget):
    grid + k-d tree), the checker and the motion validator at a resolution tied to the object's size;
 3. the start must be valid (``START_IN_COLLISION`` otherwise); each waypoint is repaired when infeasible
    (:func:`~.repair.repair_waypoint`; ``WAYPOINT_UNREACHABLE`` when nothing valid is near);
-4. one problem per consecutive pair: the straight motion when it is valid, else OMPL RRT-Connect in SE(3)
-   (``WAYPOINT_UNREACHABLE`` when it finds nothing in the time left), then OMPL's simplifier;
+4. one problem per consecutive pair: the straight motion when it is valid, else OMPL RRT-Connect — first with
+   the orientation on the start → goal geodesic (a 4-D search), then in full SE(3), both on the sphere tree's
+   conservative clearance, then in SE(3) on the exact point clearance (``WAYPOINT_UNREACHABLE`` when nothing is
+   found in the time left) — then OMPL's simplifier;
 5. interpolation to the output resolution, every pose and motion re-checked, time parameterisation.
 """
 
@@ -54,11 +56,15 @@ class PlannerConfig:
     try_direct_motion: bool = True  # use the straight motion between waypoints when it is valid
     simplify: bool = True
     smooth_steps: int = 0  # OMPL smoothBSpline steps (0: none; each step roughly doubles simplification time)
-    rrt_range_m: float = 0.0  # RRT-Connect's extension range (0: OMPL's default, 0.2 × the space's extent)
+    rrt_range_m: float = 0.1  # RRT-Connect's extension range (0: OMPL's default, 0.2 × the space's extent; the
+    #                           suite's narrow passage needs ~0.1 m: 0/9 solved in 1 s at 0.15 m, 9/9 at 0.1 m)
     rotation_weight: float = 0.0  # weight of OMPL's SO(3) distance (θ/2) in SE(3); 0: 2 × object radius, so the
     #                               metric is the displacement of the object's farthest point (OMPL's own is 1)
-    geodesic_first: bool = False  # search first with the orientation on the start → goal geodesic (x, y, z, σ)
-    geodesic_time_fraction: float = 0.3  # share of the time left that the geodesic search may use
+    geodesic_first: bool = True  # search first with the orientation on the start → goal geodesic (x, y, z, σ)
+    geodesic_time_fraction: float = 0.5  # share of the time left that the geodesic search may use
+    search_checker: str = "spheres"  # "spheres": search on the sphere tree's conservative clearance, then on the
+    #                                  exact point clearance if that fails; "exact": exact throughout
+    coarse_time_fraction: float = 0.6  # share of the time left for the SE(3) search on the sphere tree
     repair_max_translation_m: float = 0.1
     repair_max_rotation_rad: float = 0.5
     repair_rings: int = 8
@@ -179,11 +185,28 @@ class ObjectTrajectoryPlanner:
             out_of_time(f"repairing {name}")
 
         seed_ompl(c.seed)
-        setup = OmplSetup(problem.bounds_lo, problem.bounds_hi, validator, c.rrt_range_m,
-                          c.rotation_weight or 2.0 * obj.radius_m)
+        # The search runs on the sphere tree alone (a conservative clearance: what it accepts is valid), and only
+        # when that finds nothing on the exact point clearance, which can use the last few millimetres.
+        search = validator
+        if c.search_checker == "spheres" and isinstance(checker, CollisionChecker):
+            search = ClearanceMotionValidator(checker.coarse(), obj.radius_m, validator.resolution_m)
+        setups: dict[int, OmplSetup] = {}
+
+        def setup_for(v) -> OmplSetup:
+            if id(v) not in setups:
+                setups[id(v)] = OmplSetup(problem.bounds_lo, problem.bounds_hi, v, c.rrt_range_m,
+                                          c.rotation_weight or 2.0 * obj.radius_m)
+            return setups[id(v)]
+
+        attempts = []  # (space, validator, share of the time left)
+        if c.geodesic_first:
+            attempts.append(("geodesic", search, c.geodesic_time_fraction))
+        attempts.append(("se3", search, 1.0 if search is validator else c.coarse_time_fraction))
+        if search is not validator:
+            attempts.append(("se3", validator, 1.0))
         vertices = [start]
         wp_vertex = []
-        direct = searched = geodesic = 0
+        direct = searched = geodesic = exact_searches = 0
         planner_s = simplify_s = 0.0
         prev = start
         for i, goal in enumerate(reached):
@@ -191,23 +214,30 @@ class ObjectTrajectoryPlanner:
             if _same_pose(prev, goal):
                 wp_vertex.append(len(vertices) - 1)
                 continue
-            if c.try_direct_motion and validator.check(prev, goal):
+            if c.try_direct_motion and (search.check(prev, goal) or (search is not validator
+                                                                     and validator.check(prev, goal))):
                 segment = np.array([prev, goal])
                 direct += 1
             else:
-                left = deadline - time.perf_counter() - c.postprocess_reserve_s
-                if left <= 0:
+                if deadline - time.perf_counter() - c.postprocess_reserve_s <= 0:
                     raise ContactError("TIMEOUT", f"the {budget:g} s budget ran out before planning to {name}")
-                segment, took = None, 0.0
-                if c.geodesic_first:
-                    geo = GeodesicSetup(problem.bounds_lo, problem.bounds_hi, validator, prev, goal, obj.radius_m,
-                                        c.rrt_range_m)
-                    segment, took = geo.solve(c.geodesic_time_fraction * left)
-                    geodesic += segment is not None
-                if segment is None:
+                segment, took, used = None, 0.0, validator
+                for space, v, share in attempts:
                     left = deadline - time.perf_counter() - c.postprocess_reserve_s
-                    segment, took_full = setup.solve(prev, goal, left) if left > 0 else (None, 0.0)
-                    took += took_full
+                    if left <= 0:
+                        break
+                    if space == "geodesic":
+                        geo = GeodesicSetup(problem.bounds_lo, problem.bounds_hi, v, prev, goal, obj.radius_m,
+                                            c.rrt_range_m)
+                        segment, spent = geo.solve(share * left)
+                    else:
+                        segment, spent = setup_for(v).solve(prev, goal, share * left)
+                    took += spent
+                    if segment is not None:
+                        used = v
+                        geodesic += space == "geodesic"
+                        exact_searches += v is validator and search is not validator
+                        break
                 planner_s += took
                 searched += 1
                 if segment is None:
@@ -215,8 +245,8 @@ class ObjectTrajectoryPlanner:
                                        f"RRT-Connect found no collision-free path to {name} within {took:.3g} s")
                 if c.simplify:
                     ts = time.perf_counter()
-                    simpler = setup.simplify(segment, smooth_steps=c.smooth_steps)
-                    if validator.check_path(simpler) == -1:
+                    simpler = setup_for(used).simplify(segment, smooth_steps=c.smooth_steps)
+                    if used.check_path(simpler) == -1:
                         segment = simpler
                     simplify_s += time.perf_counter() - ts
             for pose in segment[1:]:
@@ -238,8 +268,10 @@ class ObjectTrajectoryPlanner:
         times = time_parameterize(dense, c.limits) if len(dense) > 1 else np.zeros(1)
         elapsed = time.perf_counter() - t0
         stats.update(
-            checks=checker.checks, motions=validator.motions, segments_direct=direct, segments_searched=searched,
-            segments_geodesic=geodesic,
+            checks=checker.checks + (search.checker.checks if search is not validator else 0),
+            motions=validator.motions + (search.motions if search is not validator else 0),
+            segments_direct=direct, segments_searched=searched, segments_geodesic=geodesic,
+            segments_exact_search=exact_searches,
             planner_s=planner_s, simplify_s=simplify_s, vertices=len(verts), poses=len(dense),
             duration_s=float(times[-1]),
         )

@@ -43,6 +43,10 @@ INTERFACE = NodeInterface(
         Param("repair_max_translation_m", 0.1, "farthest an infeasible waypoint may be moved [m]"),
         Param("repair_max_rotation_rad", 0.5, "farthest an infeasible waypoint may be turned [rad]"),
         Param("simplify", True, "run OMPL's path simplifier on searched segments"),
+        Param("search_checker", "spheres", "spheres (search on the sphere tree's conservative clearance, exact "
+              "only if that fails) or exact"),
+        Param("geodesic_first", True, "search first with the orientation on the start-goal geodesic"),
+        Param("rrt_range_m", 0.1, "RRT-Connect extension range [m of displacement] (0 = OMPL's default)"),
         Param("max_linear_velocity", 0.25, "time parameterisation: linear speed limit [m/s]"),
         Param("max_angular_velocity", 1.0, "time parameterisation: angular speed limit [rad/s]"),
         Param("max_linear_acceleration", 0.5, "time parameterisation: linear acceleration limit [m/s^2]"),
@@ -78,6 +82,9 @@ def config_from_parameters(p: dict) -> PlannerConfig:
         repair_max_translation_m=float(p["repair_max_translation_m"]),
         repair_max_rotation_rad=float(p["repair_max_rotation_rad"]),
         simplify=bool(p["simplify"]),
+        search_checker=str(p["search_checker"]),
+        geodesic_first=bool(p["geodesic_first"]),
+        rrt_range_m=float(p["rrt_range_m"]),
         limits=limits,
     )
 
