@@ -126,6 +126,18 @@ def test_sphere_set_covers_every_object_point():
             assert np.linalg.norm(members - model.centers[k], axis=1).max() <= model.radii[k] + 1e-12
 
 
+def test_fine_spheres_nest_in_their_sphere_and_cover_their_points():
+    model = ObjectModel.from_points(object_cloud("mug"), n_spheres=64)
+    assert model.children[0] == 0 and model.children[-1] == len(model.fine_radii)
+    assert len(model.fine_radii) > model.n_spheres
+    for k in range(model.n_spheres):
+        for f in range(model.children[k], model.children[k + 1]):
+            lo, hi = model.fine_offsets[f], model.fine_offsets[f + 1]
+            assert model.offsets[k] <= lo < hi <= model.offsets[k + 1]  # a fine sphere's points are its sphere's
+            members = model.points[model.order[lo:hi]]
+            assert np.linalg.norm(members - model.fine_centers[f], axis=1).max() <= model.fine_radii[f] + 1e-12
+
+
 def test_voxel_downsample_keeps_every_point_within_the_inflation():
     pts = np.random.default_rng(3).uniform(-1, 1, (20_000, 3))
     centres, inflation = voxel_downsample(pts, 0.1)
@@ -152,6 +164,18 @@ def test_clearance_is_a_lower_bound_and_exact_near_obstacles(wall, wall_parts):
     near = ours < need
     assert near.sum() > 20  # the sample does reach the obstacles
     assert np.allclose(ours[near], true[near], atol=1e-9)
+
+
+def test_coarse_clearance_is_a_lower_bound_within_a_fine_sphere_of_exact(wall, wall_parts):
+    obj, _, checker, _, _tree = wall_parts
+    poses = random_poses(np.random.default_rng(7), wall.bounds_lo, wall.bounds_hi, 300)
+    need = 0.003
+    exact = checker.clearance(poses, need)
+    coarse = checker.coarse().clearance(poses, need)
+    assert np.all(coarse <= exact + 1e-12)
+    near = exact < need
+    assert near.any() and np.any(coarse[near] < exact[near])  # the points level does refine
+    assert np.all(exact[near] - coarse[near] <= 2 * obj.fine_radii.max() + 1e-9)
 
 
 def test_fcl_checker_is_conservative(wall, wall_parts):
