@@ -180,6 +180,7 @@ def main(argv=None) -> int:
 
     quiet_ompl()
     from contact_common.errors import ContactError, code_name
+    from contact_planner.core.motion import ClearanceMotionValidator
     from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
     from contact_planner.core.rrt_connect import PythonRRTConnect
     from contact_planner.core.scenes import OBJECTS, make_problem
@@ -226,21 +227,24 @@ def main(argv=None) -> int:
                       file=sys.stderr, flush=True)
 
     # Pure-Python RRT-Connect on the wall scene, with our checker (where it applies: one-goal problems).
-    py_times, py_ok, our_wall = [], 0, []
+    py_times, py_ok, our_wall, our_search = [], 0, [], []
     if "wall" in scenes:
         for kind in OBJECTS:
             p = make_problem("wall", kind, args.seed)
             prob, _ = validate(planning_problem(p, args.budget), max_repair_translation_m=0.1)
-            _, _, _, validator = planner.build(prob)
+            obj, _, checker, validator = planner.build(prob)
+            # The search's own settings: the sphere-tree clearance, the same range and SE(3) metric.
+            search = ClearanceMotionValidator(checker.coarse(), obj.radius_m, validator.resolution_m)
             t = time.perf_counter()
-            path = PythonRRTConnect(validator, p.bounds_lo, p.bounds_hi, seed=1,
-                                    rotation_weight=2.0 * planner.build(prob)[0].radius_m).solve(
+            path = PythonRRTConnect(search, p.bounds_lo, p.bounds_hi, seed=1, range_m=planner.config.rrt_range_m,
+                                    rotation_weight=2.0 * obj.radius_m).solve(
                 p.start, p.waypoints[-1], args.python_budget)
             py_times.append(time.perf_counter() - t)
             py_ok += path is not None
             t = time.perf_counter()
-            planner.plan(planning_problem(p, args.budget))
+            r = planner.plan(planning_problem(p, args.budget))
             our_wall.append(time.perf_counter() - t)
+            our_search.append(r.stats["planner_s"])
 
     reps = representation_table(make_problem("wall", "box", args.seed), args.margin)
 
@@ -281,7 +285,8 @@ def main(argv=None) -> int:
         print(f"  failed: {f}")
     if py_times:
         print(f"pure-Python RRT-Connect (this project's, same checker), wall: {py_ok}/{len(py_times)} solved, "
-              f"median {np.median(py_times) * 1e3:.1f} ms vs ours {np.median(our_wall) * 1e3:.1f} ms")
+              f"search median {np.median(py_times) * 1e3:.1f} ms; ours (OMPL): search "
+              f"{np.median(our_search) * 1e3:.1f} ms, whole request {np.median(our_wall) * 1e3:.1f} ms")
     print()
     print(f"{'representation (wall, box, 400 random poses)':45s} {'build ms':>9s} {'us/check':>9s} "
           f"{'false free':>10s} {'false blocked':>13s}")
@@ -293,7 +298,8 @@ def main(argv=None) -> int:
         "scenes": summary, "speedup_median": float(np.median(all_speedups)) if all_speedups else None,
         "python_rrt_connect": {"solved": py_ok, "n": len(py_times),
                                "median_ms": float(np.median(py_times) * 1e3) if py_times else None,
-                               "ours_median_ms": float(np.median(our_wall) * 1e3) if our_wall else None},
+                               "ours_median_ms": float(np.median(our_wall) * 1e3) if our_wall else None,
+                               "ours_search_median_ms": float(np.median(our_search) * 1e3) if our_search else None},
         "representations": reps, "failures": failures,
     }))
     return 0
