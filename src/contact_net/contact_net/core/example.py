@@ -115,7 +115,7 @@ def hull_inertia(points: np.ndarray, mass: float = MASS) -> np.ndarray:
             # trimesh's moment_inertia is about the hull's centre of mass: move it to the frame origin.
             c = hull.center_mass
             return hull.moment_inertia + mass * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
-    except Exception:  # qhull errors on degenerate input
+    except Exception:  # noqa: BLE001 - qhull errors on degenerate input
         pass
     m = mass / len(pts)
     r2 = np.einsum("ij,ij->i", pts, pts)
@@ -130,7 +130,9 @@ def rigid_motion(points: np.ndarray, wrench: np.ndarray, inertia: np.ndarray, ma
     w = np.asarray(wrench, dtype=np.float64)
     v = w[:3] / mass
     omega = np.linalg.solve(inertia, w[3:])
-    unit = _displacement(pts, v, omega)
+    # Start from the first-order field v + ω × p: the finite motion at s = 1 rotates by |ω| rad, which for a
+    # light object is many turns, and scaling from it lands the fixed-point steps on a many-turn branch.
+    unit = v + np.cross(omega, pts)
     peak = float(np.max(np.linalg.norm(unit, axis=1))) if len(pts) else 0.0
     if peak < 1e-12:
         return np.zeros_like(pts, dtype=np.float32)

@@ -1,0 +1,604 @@
+"""Hand models for contact synthesis, built from URDF with pinocchio; joints and frames always by name.
+
+Hands (:data:`HAND_SPECS`):
+
+- ``leap_hand``: the LEAP Hand (right), ``robots/leap_hand_right/leap_hand_right.urdf``; open pose q = 0 (the
+  flat open hand, palm facing root +z); tips ``index_tip`` ... ``thumb_tip`` (centres of the 13.4 mm fingertip
+  spheres the URDF carries).
+- ``kg3_gripper``: the Kinova KG-3 three-finger gripper of the MOVO arm, the sub-tree of
+  ``robots/movo_jaco7_kg3/movo_right_jaco7_kg3.urdf`` below ``right_gripper_base_link`` (:func:`kg3_urdf_xml`),
+  plus one fixed ``right_gripper_finger<i>_pad`` frame per finger on the inner face of its distal link (the
+  MOVO URDF has no fingertip frames); open pose q = 0.
+- ``parallel_gripper``: the project's two-jaw gripper, ``robots/parallel_gripper/parallel_gripper.urdf``; open
+  pose: both jaws at their upper limit (fully open).
+- ``allegro_hand``: the Allegro Hand v4 (right), EVALUATION ONLY (the paper's unseen hand): ``trainable`` is
+  False and :func:`require_trainable` refuses it. Open pose q = 0 except the thumb rotation ``joint_12.0`` =
+  0.3 rad (REFERENCE §2.8).
+
+Frames: every position is in the hand's *root frame*, the root link of its URDF (``world`` for LEAP,
+``world1`` for Allegro, ``right_gripper_base_link`` for KG-3, ``base_link`` for the parallel gripper), which is
+also the frame of :func:`hand_cloud` and the pybullet base frame of the URDF. Metres, radians.
+
+Contact model: a fingertip touches the object at a point ``p`` with outward normal ``n`` when its tip frame is
+at ``p + tip_radius_m · n`` (the fingertip as a sphere of that radius; 0 for flat pads).
+"""
+
+from __future__ import annotations
+
+import functools
+import hashlib
+import json
+import os
+import tempfile
+import xml.etree.ElementTree as ET
+from collections.abc import Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from scipy.spatial import cKDTree
+from scipy.spatial.transform import Rotation
+
+CLOUD_POINTS = 2048
+CLOUD_VERSION = 2  # bump when the sampling of hand clouds changes (invalidates the .npy caches)
+COLLISION_SPACING_M = 0.008  # spacing of the points that stand for the hand's surface in penetration checks
+
+
+class HandNotTrainable(ValueError):
+    """An evaluation-only hand (Allegro) was asked for training data."""
+
+
+@dataclass(frozen=True)
+class FingerSpec:
+    """A finger: its joints (URDF names, in the order used for its joint vectors) and its tip frame."""
+
+    name: str
+    joints: tuple[str, ...]
+    tip_frame: str
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """What the generator needs to know about a hand beyond its URDF."""
+
+    name: str
+    fingers: tuple[FingerSpec, ...]
+    palm_frame: str  # a link of the URDF
+    approach: tuple[float, float, float]  # unit, in palm_frame: from the palm towards the grasped object
+    tip_radius_m: float  # the tip frame sits this far from the contact point along the surface normal
+    open_pose: Mapping[str, float] = field(default_factory=dict)  # joint -> rad or m; joints not named: 0
+    open_at_upper_limit: bool = False  # open pose = every joint at its upper limit (grippers)
+    contact_counts: tuple[int, ...] = (1, 2, 3, 4)  # how many fingers may touch in one example
+    standoff_range_m: tuple[float, float] = (0.01, 0.08)  # palm surface to the approached surface point
+    trainable: bool = True
+    cloud_skip_links: tuple[str, ...] = ()  # links whose visuals are markers, not hand surface
+    # "approach": palm along a surface normal (hands); "antipodal": jaws on a pair of opposite surface points
+    # (two fingers closing along one line, the parallel gripper).
+    palm_sampler: str = "approach"
+
+
+_LEAP_FINGERS = (
+    FingerSpec("index", ("0", "1", "2", "3"), "index_tip"),
+    FingerSpec("middle", ("4", "5", "6", "7"), "middle_tip"),
+    FingerSpec("ring", ("8", "9", "10", "11"), "ring_tip"),
+    FingerSpec("thumb", ("12", "13", "14", "15"), "thumb_tip"),
+)
+_ALLEGRO_FINGERS = tuple(
+    FingerSpec(name, tuple(f"joint_{4 * i + j}.0" for j in range(4)), f"link_{4 * i + 3}.0_tip")
+    for i, name in enumerate(("index", "middle", "ring", "thumb"))
+)
+_KG3_FINGERS = tuple(FingerSpec(f"finger{i}", (f"right_gripper_finger{i}_joint",), f"right_gripper_finger{i}_pad")
+                     for i in (1, 2, 3))
+_PARALLEL_FINGERS = (FingerSpec("left", ("finger_left_joint",), "finger_left_tip"),
+                     FingerSpec("right", ("finger_right_joint",), "finger_right_tip"))
+
+HAND_SPECS: dict[str, HandSpec] = {
+    "leap_hand": HandSpec("leap_hand", _LEAP_FINGERS, palm_frame="palm_lower", approach=(0.0, 0.0, -1.0),
+                          tip_radius_m=0.0134, standoff_range_m=(0.01, 0.08),
+                          cloud_skip_links=("index_tip", "middle_tip", "ring_tip", "thumb_tip")),
+    "kg3_gripper": HandSpec("kg3_gripper", _KG3_FINGERS, palm_frame="right_gripper_base_link",
+                            approach=(0.0, 0.0, -1.0), tip_radius_m=0.0, contact_counts=(2, 3),
+                            standoff_range_m=(0.02, 0.07)),
+    "parallel_gripper": HandSpec("parallel_gripper", _PARALLEL_FINGERS, palm_frame="base_link",
+                                 approach=(0.0, 0.0, 1.0), tip_radius_m=0.0, open_at_upper_limit=True,
+                                 contact_counts=(2,), standoff_range_m=(0.005, 0.035), palm_sampler="antipodal"),
+    "allegro_hand": HandSpec("allegro_hand", _ALLEGRO_FINGERS, palm_frame="palm_link", approach=(1.0, 0.0, 0.0),
+                             tip_radius_m=0.014, open_pose={"joint_12.0": 0.3}, trainable=False),
+}
+HAND_NAMES: tuple[str, ...] = tuple(HAND_SPECS)
+TRAINABLE_HANDS: tuple[str, ...] = tuple(n for n, s in HAND_SPECS.items() if s.trainable)
+
+# The KG-3 pad point in right_gripper_finger<i>_finger_tip_link: the surface point of finger_tip.stl nearest
+# to the inner distal corner of the finger (found as the most distal mesh point closest to the gripper axis
+# over the closing range, then projected onto the mesh; outward normal there (0.65, -0.76, 0)).
+KG3_PAD_XYZ = (-0.0223, -0.0302, 0.0)
+
+
+def require_trainable(name: str) -> HandSpec:
+    """The spec of a hand that may be used for training data; raises for unknown and evaluation-only hands."""
+    if name not in HAND_SPECS:
+        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+    spec = HAND_SPECS[name]
+    if not spec.trainable:
+        raise HandNotTrainable(f"hand {name!r} is reserved for evaluation (the unseen hand) and must not be used "
+                               f"for training data; trainable hands: {', '.join(TRAINABLE_HANDS)}")
+    return spec
+
+
+# ---------------------------------------------------------------------------------------------- URDFs
+
+
+def _robots_dir() -> Path:
+    from contact_description.paths import robots_dir
+
+    return robots_dir()
+
+
+def kg3_urdf_xml() -> str:
+    """The KG-3 gripper alone: the MOVO arm URDF's sub-tree below ``right_gripper_base_link`` (mesh paths
+    absolute), plus a fixed ``right_gripper_finger<i>_pad`` frame per finger at :data:`KG3_PAD_XYZ`."""
+    from contact_description import assembly
+
+    source = _robots_dir() / "movo_jaco7_kg3" / "movo_right_jaco7_kg3.urdf"
+    robot = assembly.parse_urdf(source)
+    root = "right_gripper_base_link"
+    by_parent: dict[str, list[ET.Element]] = {}
+    for joint in robot.findall("joint"):
+        by_parent.setdefault(joint.find("parent").get("link"), []).append(joint)
+    keep_links, keep_joints, stack = {root}, set(), [root]
+    while stack:
+        for joint in by_parent.get(stack.pop(), []):
+            keep_joints.add(joint.get("name"))
+            keep_links.add(joint.find("child").get("link"))
+            stack.append(joint.find("child").get("link"))
+    out = ET.Element("robot", {"name": "kg3_gripper"})
+    for element in robot:
+        keep = ((element.tag == "link" and element.get("name") in keep_links)
+                or (element.tag == "joint" and element.get("name") in keep_joints) or element.tag == "material")
+        if keep:
+            out.append(element)
+    for i in (1, 2, 3):
+        joint = ET.SubElement(out, "joint", {"name": f"right_gripper_finger{i}_pad_joint", "type": "fixed"})
+        ET.SubElement(joint, "parent", {"link": f"right_gripper_finger{i}_finger_tip_link"})
+        ET.SubElement(joint, "child", {"link": f"right_gripper_finger{i}_pad"})
+        ET.SubElement(joint, "origin", {"xyz": " ".join(f"{v:g}" for v in KG3_PAD_XYZ), "rpy": "0 0 0"})
+        ET.SubElement(out, "link", {"name": f"right_gripper_finger{i}_pad"})
+    header = (f"Generated by contact_net.core.hands.kg3_urdf_xml from {source.name} (the KG-3 sub-tree below "
+              f"{root}; see that file's header for its source and licence, BSD-3-Clause). Added: fixed "
+              "right_gripper_finger<i>_pad frames on the fingers' inner distal faces.")
+    return assembly.to_xml(out, header=header)
+
+
+def hand_urdf_xml(name: str) -> str:
+    """The hand's URDF text with absolute mesh paths."""
+    from contact_description import assembly
+
+    files = {"leap_hand": "leap_hand_right/leap_hand_right.urdf",
+             "allegro_hand": "allegro_hand_right/allegro_hand_right.urdf",
+             "parallel_gripper": "parallel_gripper/parallel_gripper.urdf"}
+    if name == "kg3_gripper":
+        return kg3_urdf_xml()
+    if name not in files:
+        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+    return assembly.to_xml(assembly.parse_urdf(_robots_dir() / files[name]))
+
+
+def hand_urdf_path(name: str, folder: str | os.PathLike | None = None) -> Path:
+    """A URDF file of the hand (for pybullet): the vendored file, or for the generated KG-3 one a
+    content-addressed copy under ``cache_dir()/hands``."""
+    if name != "kg3_gripper":
+        files = {"leap_hand": "leap_hand_right/leap_hand_right.urdf",
+                 "allegro_hand": "allegro_hand_right/allegro_hand_right.urdf",
+                 "parallel_gripper": "parallel_gripper/parallel_gripper.urdf"}
+        if name not in files:
+            raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+        return _robots_dir() / files[name]
+    xml = kg3_urdf_xml()
+    path = _hands_cache(folder) / f"kg3_gripper-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
+    if not path.is_file():
+        _atomic_write(path, xml.encode())
+    return path
+
+
+def _hands_cache(folder: str | os.PathLike | None) -> Path:
+    from contact_net.core.objects import cache_dir
+
+    return Path(folder) if folder is not None else cache_dir() / "hands"
+
+
+def _atomic_write(path: Path, data: bytes) -> None:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "wb") as f:
+            f.write(data)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+
+
+# ----------------------------------------------------------------------------------------- geometry
+
+
+def _origin(element: ET.Element | None) -> np.ndarray:
+    t = np.eye(4)
+    if element is not None:
+        t[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in element.get("rpy", "0 0 0").split()]).as_matrix()
+        t[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
+    return t
+
+
+@functools.lru_cache(maxsize=64)
+def _load_mesh(filename: str, scale: tuple[float, float, float]):
+    import trimesh
+
+    mesh = trimesh.load(filename, force="mesh", process=True)
+    mesh.apply_scale(np.asarray(scale))
+    trimesh.repair.fix_normals(mesh, multibody=True)
+    return mesh
+
+
+def link_visuals(urdf_xml: str) -> dict[str, list]:
+    """Link name -> its visual geometries as ``trimesh.Trimesh`` in the link frame (meshes, boxes, cylinders,
+    spheres)."""
+    import trimesh
+
+    out: dict[str, list] = {}
+    for link in ET.fromstring(urdf_xml).findall("link"):
+        meshes = []
+        for visual in link.findall("visual"):
+            geometry = visual.find("geometry")
+            shape = next(iter(geometry), None) if geometry is not None else None
+            if shape is None:
+                continue
+            if shape.tag == "mesh":
+                scale = tuple(float(v) for v in shape.get("scale", "1 1 1").split())
+                mesh = _load_mesh(shape.get("filename"), scale).copy()
+            elif shape.tag == "box":
+                mesh = trimesh.creation.box(extents=[float(v) for v in shape.get("size").split()])
+            elif shape.tag == "cylinder":
+                mesh = trimesh.creation.cylinder(radius=float(shape.get("radius")), height=float(shape.get("length")),
+                                                 sections=24)
+            elif shape.tag == "sphere":
+                mesh = trimesh.creation.icosphere(subdivisions=2, radius=float(shape.get("radius")))
+            else:
+                raise ValueError(f"link {link.get('name')}: unsupported visual geometry <{shape.tag}>")
+            mesh.apply_transform(_origin(visual.find("origin")))
+            meshes.append(mesh)
+        if meshes:
+            out[link.get("name")] = meshes
+    return out
+
+
+def _surface_points(meshes: list, spacing_m: float, seed: int) -> np.ndarray:
+    """About one point per ``spacing_m``² of surface (16 to 160 per link), spread by farthest-point sampling of
+    a denser area-weighted sample; deterministic."""
+    import trimesh
+
+    from contact_net.core.surface import farthest_point_sampling
+
+    mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
+    count = int(np.clip(mesh.area / spacing_m**2, 16, 160))
+    pts, _ = trimesh.sample.sample_surface(mesh, 8 * count, seed=seed)
+    return np.asarray(pts, dtype=np.float64)[farthest_point_sampling(pts, count)]
+
+
+# ------------------------------------------------------------------------------------------- models
+
+
+def _se3(placement) -> np.ndarray:
+    return np.asarray(placement.homogeneous)
+
+
+class Finger:
+    """One finger as a pinocchio model of its own joints only (the others locked at the open pose).
+
+    Joint vectors are ordered as :attr:`joints` (URDF names). Positions are in the hand's root frame.
+    """
+
+    def __init__(self, spec: FingerSpec, full_model, open_q_full: np.ndarray, link_points: dict[str, np.ndarray],
+                 tip_radius_m: float) -> None:
+        import pinocchio as pin
+
+        self.spec = spec
+        self.name = spec.name
+        self.joints = spec.joints
+        self.tip_frame = spec.tip_frame
+        self.tip_radius_m = tip_radius_m
+        keep = set(spec.joints)
+        lock = [full_model.getJointId(n) for n in list(full_model.names)[1:] if n not in keep]
+        self.model = pin.buildReducedModel(full_model, lock, open_q_full)
+        self.data = self.model.createData()
+        self._perm = np.array([self.model.joints[self.model.getJointId(n)].idx_q for n in spec.joints])
+        self.lower = self.model.lowerPositionLimit[self._perm].copy()
+        self.upper = self.model.upperPositionLimit[self._perm].copy()
+        self.open_q = np.array([open_q_full[full_model.joints[full_model.getJointId(n)].idx_q] for n in spec.joints])
+        self.tip_id = self.model.getFrameId(spec.tip_frame)
+        # The links this finger moves: BODY frames whose parent joint is one of the finger's joints.
+        self._link_frames: list[tuple[int, np.ndarray]] = []
+        for i, frame in enumerate(self.model.frames):
+            if frame.type == pin.FrameType.BODY and frame.parentJoint > 0 and frame.name in link_points:
+                self._link_frames.append((i, link_points[frame.name]))
+        self.n_points = sum(len(p) for _, p in self._link_frames)
+        self._build_workspace()
+
+    def _q_red(self, q: np.ndarray) -> np.ndarray:
+        out = np.zeros(self.model.nq)
+        out[self._perm] = q
+        return out
+
+    def tip_position(self, q: np.ndarray) -> np.ndarray:
+        """Tip frame origin (3,) in the root frame for finger joints ``q``."""
+        import pinocchio as pin
+
+        pin.forwardKinematics(self.model, self.data, self._q_red(np.asarray(q, dtype=np.float64)))
+        return pin.updateFramePlacement(self.model, self.data, self.tip_id).translation.copy()
+
+    def tip_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Tip position (3,) and its Jacobian (3, n) with respect to ``q`` (columns in :attr:`joints` order)."""
+        import pinocchio as pin
+
+        qr = self._q_red(np.asarray(q, dtype=np.float64))
+        jac = np.asarray(pin.computeFrameJacobian(self.model, self.data, qr, self.tip_id, pin.LOCAL_WORLD_ALIGNED))
+        jac = jac.reshape(6, self.model.nv)  # pinocchio hands a 6x1 Jacobian back as a vector
+        pos = self.data.oMf[self.tip_id].translation.copy()
+        return pos, jac[:3, self._perm]
+
+    def surface_points(self, q: np.ndarray) -> np.ndarray:
+        """The finger links' surface points (P, 3) in the root frame at ``q``."""
+        import pinocchio as pin
+
+        pin.forwardKinematics(self.model, self.data, self._q_red(np.asarray(q, dtype=np.float64)))
+        pin.updateFramePlacements(self.model, self.data)
+        out = []
+        for fid, pts in self._link_frames:
+            m = self.data.oMf[fid]
+            out.append(pts @ m.rotation.T + m.translation)
+        return np.concatenate(out) if out else np.zeros((0, 3))
+
+    def _build_workspace(self) -> None:
+        """A table of joint samples and their tip positions for seeding IK and finding reachable targets."""
+        n = len(self.joints)
+        if n == 1:
+            qs = np.linspace(self.lower, self.upper, 256)
+        else:
+            rng = np.random.default_rng(0)
+            qs = rng.uniform(self.lower, self.upper, size=(256 * 4 ** min(n, 4) // 4, n))
+            qs = np.concatenate([self.open_q[None], qs])
+        self.workspace_q = qs
+        self.workspace_tips = np.array([self.tip_position(q) for q in qs])
+        self.workspace_tree = cKDTree(self.workspace_tips)
+        self.workspace_center = self.workspace_tips.mean(axis=0)
+        self.workspace_radius = float(np.max(np.linalg.norm(self.workspace_tips - self.workspace_center, axis=1)))
+        self.open_points = self.surface_points(self.open_q)  # root frame, at the open pose
+
+
+class Hand:
+    """A hand built from its URDF: pinocchio model, joint limits, fingers, palm frame and approach direction,
+    and surface points for penetration checks. Build with :func:`load_hand` (memoised)."""
+
+    def __init__(self, spec: HandSpec) -> None:
+        import pinocchio as pin
+
+        self.spec = spec
+        self.name = spec.name
+        self.urdf_xml = hand_urdf_xml(spec.name)
+        self.model = pin.buildModelFromXML(self.urdf_xml)
+        self.data = self.model.createData()
+        self.root_frame = _root_link(self.urdf_xml)
+        self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
+        self.limits: dict[str, tuple[float, float]] = {}
+        for name in self.joint_names:
+            j = self.model.joints[self.model.getJointId(name)]
+            self.limits[name] = (float(self.model.lowerPositionLimit[j.idx_q]),
+                                 float(self.model.upperPositionLimit[j.idx_q]))
+        finger_joints = [j for f in spec.fingers for j in f.joints]
+        if sorted(finger_joints) != sorted(self.joint_names):
+            raise ValueError(f"{spec.name}: fingers' joints {sorted(finger_joints)} are not the URDF's movable "
+                             f"joints {sorted(self.joint_names)}")
+        unknown = set(spec.open_pose) - set(self.joint_names)
+        if unknown:
+            raise ValueError(f"{spec.name}: open pose names unknown joints {sorted(unknown)}")
+        self.open_pose: dict[str, float] = {}
+        for name in self.joint_names:
+            lo, hi = self.limits[name]
+            value = hi if spec.open_at_upper_limit else float(spec.open_pose.get(name, 0.0))
+            if not lo - 1e-9 <= value <= hi + 1e-9:
+                raise ValueError(f"{spec.name}: open pose {name} = {value} outside its limits [{lo}, {hi}]")
+            self.open_pose[name] = value
+        self.open_q_full = self.q_vector(self.open_pose)
+
+        self.visuals = link_visuals(self.urdf_xml)
+        # Marker links (LEAP's fingertip spheres) are the contact model, not hand surface: no points.
+        link_points = {name: _surface_points(meshes, COLLISION_SPACING_M, seed=i)
+                       for i, (name, meshes) in enumerate(sorted(self.visuals.items()))
+                       if name not in spec.cloud_skip_links}
+        self.fingers: dict[str, Finger] = {f.name: Finger(f, self.model, self.open_q_full, link_points,
+                                                          spec.tip_radius_m) for f in spec.fingers}
+        placements = self.frame_placements(self.open_pose)
+        # Static surface (links no finger joint moves: the palm), root frame.
+        static = []
+        for i, frame in enumerate(self.model.frames):
+            if frame.type == pin.FrameType.BODY and frame.parentJoint == 0 and frame.name in link_points:
+                t = placements[i]
+                static.append(link_points[frame.name] @ t[:3, :3].T + t[:3, 3])
+        self.static_points = np.concatenate(static) if static else np.zeros((0, 3))
+
+        palm = placements[self.model.getFrameId(spec.palm_frame)]
+        self.approach = palm[:3, :3] @ np.asarray(spec.approach, dtype=np.float64)
+        self.approach /= np.linalg.norm(self.approach)
+        verts = np.concatenate([m.vertices for m in self.visuals[spec.palm_frame]]) @ palm[:3, :3].T + palm[:3, 3]
+        centre = verts.mean(axis=0)
+        # The palm centre: the palm mesh's centroid moved along the approach onto the palm's grasping face.
+        self.palm_center = centre + self.approach * float(np.max((verts - centre) @ self.approach))
+
+    def q_vector(self, q: Mapping[str, float]) -> np.ndarray:
+        """A pinocchio configuration from joint values by name (joints not named: the open pose)."""
+        unknown = set(q) - set(self.joint_names)
+        if unknown:
+            raise KeyError(f"{self.name}: unknown joints {sorted(unknown)}")
+        out = np.zeros(self.model.nq)
+        for name in self.joint_names:
+            out[self.model.joints[self.model.getJointId(name)].idx_q] = q.get(name, self.open_pose[name])
+        return out
+
+    def frame_placements(self, q: Mapping[str, float]) -> list[np.ndarray]:
+        """Every frame's 4x4 placement in the root frame, indexed like ``model.frames``."""
+        import pinocchio as pin
+
+        pin.forwardKinematics(self.model, self.data, self.q_vector(q))
+        pin.updateFramePlacements(self.model, self.data)
+        return [_se3(m) for m in self.data.oMf]
+
+    def tip_positions(self, q: Mapping[str, float]) -> dict[str, np.ndarray]:
+        """Finger name -> tip frame origin (3,) in the root frame."""
+        placements = self.frame_placements(q)
+        return {f.name: placements[self.model.getFrameId(f.tip_frame)][:3, 3].copy() for f in self.spec.fingers}
+
+    def surface_meshes(self, q: Mapping[str, float], skip: tuple[str, ...] = ()) -> list:
+        """The visual meshes placed at ``q`` in the root frame (``skip``: link names left out)."""
+        placements = self.frame_placements(q)
+        out = []
+        for link, meshes in sorted(self.visuals.items()):
+            if link in skip:
+                continue
+            t = placements[self.model.getFrameId(link)]
+            for mesh in meshes:
+                placed = mesh.copy()
+                placed.apply_transform(t)
+                out.append(placed)
+        return out
+
+
+def _root_link(urdf_xml: str) -> str:
+    robot = ET.fromstring(urdf_xml)
+    children = {j.find("child").get("link") for j in robot.findall("joint")}
+    roots = [link.get("name") for link in robot.findall("link") if link.get("name") not in children]
+    if len(roots) != 1:
+        raise ValueError(f"URDF has {len(roots)} root links: {roots}")
+    return roots[0]
+
+
+@functools.lru_cache(maxsize=8)
+def load_hand(name: str) -> Hand:
+    """The hand ``name`` (one of :data:`HAND_NAMES`), built once per process."""
+    if name not in HAND_SPECS:
+        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+    return Hand(HAND_SPECS[name])
+
+
+def _as_hand(hand: Hand | str) -> Hand:
+    return load_hand(hand) if isinstance(hand, str) else hand
+
+
+# ---------------------------------------------------------------------------------------------- IK
+
+
+def solve_finger_ik(hand: Hand | str, finger: str, target_point: np.ndarray,
+                    q0: np.ndarray | Mapping[str, float] | None = None, *, tol_m: float = 5e-4,
+                    max_iter: int = 50, damping: float = 0.02) -> tuple[np.ndarray, float]:
+    """Position IK of one finger's tip frame (damped least squares, joint limits enforced by clamping).
+
+    ``target_point``: (3,) in the hand's root frame, metres. ``q0``: the start (joint vector in
+    ``hand.fingers[finger].joints`` order, or a mapping by joint name); None starts from the workspace sample
+    whose tip is nearest the target. Only the finger's own joints move. Returns the joint vector (in
+    ``joints`` order, within limits) and the remaining tip-to-target distance (m).
+    """
+    f = _as_hand(hand).fingers[finger]
+    target = np.asarray(target_point, dtype=np.float64)
+    if q0 is None:
+        _, i = f.workspace_tree.query(target)
+        q = f.workspace_q[int(i)].copy()
+    elif isinstance(q0, Mapping):
+        q = np.array([float(q0[n]) for n in f.joints])
+    else:
+        q = np.asarray(q0, dtype=np.float64).copy()
+    q = np.clip(q, f.lower, f.upper)
+    pos, jac = f.tip_jacobian(q)
+    err = target - pos
+    norm = float(np.linalg.norm(err))
+    lam2 = damping**2
+    for _ in range(max_iter):
+        if norm < tol_m:
+            break
+        dq = jac.T @ np.linalg.solve(jac @ jac.T + lam2 * np.eye(3), err)
+        step = float(np.max(np.abs(dq)))
+        if step > 0.5:
+            dq *= 0.5 / step
+        improved = False
+        for _ in range(4):  # backtracking: clamping at a limit can make the full step worse
+            q_new = np.clip(q + dq, f.lower, f.upper)
+            pos_new, jac_new = f.tip_jacobian(q_new)
+            err_new = target - pos_new
+            norm_new = float(np.linalg.norm(err_new))
+            if norm_new < norm:
+                q, jac, err, norm, improved = q_new, jac_new, err_new, norm_new, True
+                break
+            dq *= 0.5
+        if not improved:
+            break
+    return q, norm
+
+
+# --------------------------------------------------------------------------------------- hand clouds
+
+
+def hand_cloud(name: str, n_points: int = CLOUD_POINTS, folder: str | os.PathLike | None = None) -> np.ndarray:
+    """(n_points, 6) float32: xyz (m) + outward unit normals on the hand's visual meshes at its open pose, in
+    the URDF root frame: what 14 virtual cameras around the hand see, farthest-point sampled
+    (:func:`_sample_hand_cloud`).
+
+    Deterministic; cached as .npy under ``cache_dir()/hands`` keyed by a hash of the URDF, the open pose and
+    the sampler version (so the cache is always derivable from the URDF).
+    """
+    spec = HAND_SPECS.get(name)
+    if spec is None:
+        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+    xml = hand_urdf_xml(name)
+    key_text = json.dumps({"urdf": xml, "spec": repr(spec), "n": n_points, "version": CLOUD_VERSION}, sort_keys=True)
+    path = _hands_cache(folder) / f"{name}-cloud-{hashlib.sha256(key_text.encode()).hexdigest()[:16]}.npy"
+    if path.is_file():
+        return np.load(path)
+    cloud = _sample_hand_cloud(load_hand(name), n_points)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npy")
+    os.close(fd)
+    try:
+        np.save(tmp, cloud)
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    return cloud
+
+
+def _sample_hand_cloud(hand: Hand, n_points: int) -> np.ndarray:
+    """The sensor model of :mod:`contact_net.core.surface` applied to the hand: rays from 14 virtual cameras
+    around it, first hits, normals turned towards the camera that saw them, farthest-point sampled.
+
+    Turning normals towards the viewer makes them outward whatever the meshes' winding: the LEAP visual meshes
+    are open, multi-part Onshape exports whose face winding points inwards on about a third of the surface.
+    """
+    import trimesh
+
+    from contact_net.core import surface
+
+    mesh = trimesh.util.concatenate(hand.surface_meshes(hand.open_pose, skip=hand.spec.cloud_skip_links))
+    scene = surface.MeshScene(mesh)
+    lo, hi = mesh.bounds
+    config = surface.SensorConfig(n_cameras=14, rays_per_camera=16384, radius_range=(1.0, 1.0))
+    origins, dirs = surface.camera_rays((lo + hi) / 2, float(np.linalg.norm(hi - lo) / 2),
+                                        np.random.default_rng(0), config)
+    tri, t_hit = scene.cast(origins, dirs)
+    hit = tri >= 0
+    pts = origins[hit] + dirs[hit] * t_hit[hit, None]
+    normals = scene.face_normals[tri[hit]]
+    normals[np.einsum("ij,ij->i", normals, dirs[hit]) > 0] *= -1.0
+    pts, keep = np.unique(np.round(pts, 7), axis=0, return_index=True)
+    normals = normals[keep]
+    if len(pts) > 8 * n_points:
+        sub = np.sort(np.random.default_rng(1).choice(len(pts), 8 * n_points, replace=False))
+        pts, normals = pts[sub], normals[sub]
+    idx = surface.farthest_point_sampling(pts, n_points, start=0)
+    return np.concatenate([pts[idx], normals[idx]], axis=1).astype(np.float32)
