@@ -13,7 +13,16 @@
   <exec_depend>sensor_msgs</exec_depend>
   <exec_depend>contact_interfaces</exec_depend>
   <exec_depend>contact_common</exec_depend>
+  <exec_depend>contact_description</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <exec_depend>python3-trimesh</exec_depend>
+  <exec_depend>python3-sklearn</exec_depend>
+  <exec_depend>python3-tqdm</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- pip-only (requirements/requirements.txt): open3d, pybullet, manifold3d, coacd, ray, safetensors, cvxpy -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -25,6 +25,7 @@ _PARTS = {
     "flexiv_rizon4s": "robots/flexiv_rizon4s/rizon4s.urdf",
     "movo_jaco7_kg3": "robots/movo_jaco7_kg3/movo_right_jaco7_kg3.urdf",
     "movo_body": "models/movo_body/movo_body.urdf",
+    "parallel_gripper": "robots/parallel_gripper/parallel_gripper.urdf",
 }
 CONFIG_PATH_ENV = "CONTACT_ROBOT_CONFIG_PATH"  # extra folders of robot YAMLs, os.pathsep-separated
 
