@@ -29,6 +29,9 @@ set(interface_files
   "srv/SetJointPositions.srv"
   "srv/ApplyContactForces.srv"
   "srv/GetSoftBodyNodes.srv"
+  # contact network (contact_net)
+  "msg/ContactHeatmap.msg"
+  "srv/PredictContacts.srv"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}

@@ -6,6 +6,8 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
+    # The shipped network checkpoint and its model card (contact_net.core.predictor.shipped_checkpoint).
+    package_data={PACKAGE: ["checkpoints/*.safetensors", "checkpoints/*.md"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),
         (f"share/{PACKAGE}", ["package.xml"]),
@@ -22,6 +24,7 @@ setup(
     entry_points={
         "console_scripts": [
             "contact_net = contact_net.cli:main",
+            "heatmap_node = contact_net.nodes.heatmap:main",
         ],
     },
 )

@@ -7,7 +7,9 @@ package converts through here. Sections:
 - PointCloud2: any field layout ↔ structured arrays, plus float32 ``(N, 3)`` helpers and PCL ``rgb`` packing;
 - Image: the encodings in :data:`IMAGE_ENCODINGS` ↔ ``(H, W[, C])`` arrays, and depth images → metres;
 - CameraInfo ↔ :class:`Intrinsics`;
-- geometry: Pose / Transform / PoseArray ↔ 4x4 homogeneous matrices and ``[x, y, z, qx, qy, qz, qw]`` rows.
+- geometry: Pose / Transform / PoseArray ↔ 4x4 homogeneous matrices and ``[x, y, z, qx, qy, qz, qw]`` rows;
+  ``Point[]`` / ``Vector3[]`` ↔ ``(N, 3)`` arrays, Wrench ↔ ``[fx, fy, fz, tx, ty, tz]``;
+- numeric sequence fields (``float32[]``, ``int32[]``, ...) ↔ numpy arrays (:func:`to_sequence`, :func:`from_sequence`).
 
 Conventions: quaternions are ``(x, y, z, w)``, Hamilton, like ``geometry_msgs/Quaternion``; a matrix ``T`` maps
 points from the message's child frame (Transform) or pose frame into the parent/header frame, ``p_parent = T @
@@ -32,7 +34,7 @@ from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Time
-from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Transform, Vector3
+from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Transform, Vector3, Wrench
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
 
 __all__ = [
@@ -40,12 +42,16 @@ __all__ = [
     "Intrinsics",
     "array_to_cloud",
     "array_to_image",
+    "array_to_point_msgs",
     "array_to_pose_array",
+    "array_to_vector3_msgs",
+    "array_to_wrench",
     "camera_info_to_intrinsics",
     "cloud_to_array",
     "cloud_to_points",
     "cloud_xyz_normals",
     "depth_to_meters",
+    "from_sequence",
     "image_to_array",
     "intrinsics_to_camera_info",
     "matrix_to_pose",
@@ -53,15 +59,19 @@ __all__ = [
     "matrix_to_transform",
     "ns_to_stamp",
     "pack_rgb",
+    "point_msgs_to_array",
     "points_to_cloud",
     "pose_array_to_array",
     "pose_to_matrix",
     "quaternion_to_matrix",
     "stamp_to_ns",
     "stamp_to_sec",
+    "to_sequence",
     "to_stamp",
     "transform_to_matrix",
     "unpack_rgb",
+    "vector3_msgs_to_array",
+    "wrench_to_array",
 ]
 
 _NATIVE_BIG = sys.byteorder == "big"
@@ -954,3 +964,86 @@ def array_to_pose_array(
         for x, y, z, qx, qy, qz, qw in a.tolist()
     ]
     return msg
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# Point[] / Vector3[] / Wrench and numeric sequences
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def _rows3(arr: Any, what: str) -> list[list[float]]:
+    a = np.asarray(arr, dtype=np.float64)
+    if a.size == 0:
+        return []
+    if a.ndim != 2 or a.shape[1] != 3:
+        raise ValueError(f"{what} needs shape (N, 3), got {a.shape}")
+    return a.tolist()
+
+
+def array_to_point_msgs(arr: np.ndarray | Iterable[Sequence[float]]) -> list[Point]:
+    """``(N, 3)`` metres → a list of ``geometry_msgs/Point`` (for ``Point[]`` fields)."""
+    return [Point(x=x, y=y, z=z) for x, y, z in _rows3(arr, "array_to_point_msgs")]
+
+
+def point_msgs_to_array(points: Iterable[Any]) -> np.ndarray:
+    """``Point[]`` (anything with x, y, z) → ``(N, 3)`` float64."""
+    return np.array([(p.x, p.y, p.z) for p in points], dtype=np.float64).reshape(-1, 3)
+
+
+def array_to_vector3_msgs(arr: np.ndarray | Iterable[Sequence[float]]) -> list[Vector3]:
+    """``(N, 3)`` → a list of ``geometry_msgs/Vector3`` (for ``Vector3[]`` fields)."""
+    return [Vector3(x=x, y=y, z=z) for x, y, z in _rows3(arr, "array_to_vector3_msgs")]
+
+
+def vector3_msgs_to_array(vectors: Iterable[Any]) -> np.ndarray:
+    """``Vector3[]`` → ``(N, 3)`` float64."""
+    return point_msgs_to_array(vectors)
+
+
+def array_to_wrench(w: np.ndarray | Sequence[float]) -> Wrench:
+    """``[fx, fy, fz, tx, ty, tz]`` (N, N m) → ``geometry_msgs/Wrench``."""
+    a = np.asarray(w, dtype=np.float64).reshape(-1)
+    if a.shape != (6,):
+        raise ValueError(f"array_to_wrench needs 6 values [fx, fy, fz, tx, ty, tz], got {a.shape}")
+    fx, fy, fz, tx, ty, tz = a.tolist()
+    return Wrench(force=Vector3(x=fx, y=fy, z=fz), torque=Vector3(x=tx, y=ty, z=tz))
+
+
+def wrench_to_array(w: Any) -> np.ndarray:
+    """``geometry_msgs/Wrench`` → ``[fx, fy, fz, tx, ty, tz]`` float64."""
+    f, t = w.force, w.torque
+    return np.array([f.x, f.y, f.z, t.x, t.y, t.z], dtype=np.float64)
+
+
+_SEQUENCE_TYPECODES = {"float32": "f", "float64": "d", "int8": "b", "uint8": "B", "int16": "h", "uint16": "H",
+                       "int32": "i", "uint32": "I", "int64": "q", "uint64": "Q"}
+
+
+def to_sequence(values: Any, dtype: str) -> array.array:
+    """A numpy array (any shape, flattened) → ``array.array`` for a ``<dtype>[]`` message field.
+
+    rclpy keeps numeric sequences as ``array.array``; building one with ``frombytes`` copies the buffer once
+    instead of converting element by element (see the ``uint8[]`` notes above). ``dtype`` is the field's type
+    name (``float32``, ``int32``, ...); values are cast to it.
+    """
+    code = _SEQUENCE_TYPECODES.get(dtype)
+    if code is None:
+        raise ValueError(f"to_sequence: unsupported element type {dtype!r} (known: {', '.join(_SEQUENCE_TYPECODES)})")
+    out = array.array(code)
+    a = np.ascontiguousarray(np.asarray(values).reshape(-1), dtype=np.dtype(dtype))
+    if out.itemsize != a.itemsize:  # array.array sizes are the C types': guard against an odd platform
+        return array.array(code, a.tolist())
+    out.frombytes(a.view(np.uint8).tobytes())
+    return out
+
+
+def from_sequence(values: Any, dtype: str | np.dtype | None = None) -> np.ndarray:
+    """A message sequence field (``array.array``, list, bytes for ``uint8[]``) → a 1-D numpy array (a copy)."""
+    if isinstance(values, bytes | bytearray):
+        return np.frombuffer(values, dtype=np.uint8).copy()
+    if isinstance(values, array.array):
+        a = np.frombuffer(values, dtype=np.dtype(values.typecode)).copy() if len(values) else np.zeros(
+            0, np.dtype(values.typecode))
+    else:
+        a = np.asarray(list(values))
+    return a.astype(dtype) if dtype is not None else a

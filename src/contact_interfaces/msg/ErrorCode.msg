@@ -7,7 +7,7 @@
 #
 # Codes are grouped by stage so a code alone tells where it came from:
 #   0-99 generic, 100-199 perception, 200-299 planning, 300-399 contact synthesis,
-#   400-499 hand/arm control, 500-599 simulation.  Stages add their own codes here.
+#   400-499 hand/arm control, 500-599 simulation, 600-699 contact network.  Stages add their own codes here.
 #
 # This message itself is only a namespace for the constants (and may carry a code
 # where a standalone value is useful, e.g. in diagnostics).
@@ -38,5 +38,9 @@ int32 HARDWARE_FAULT = 403       # the bus or controller reported an error / dis
 int32 UNKNOWN_OBJECT = 501       # no scene object of that name
 int32 UNKNOWN_JOINT = 502        # the object has no joint of that name
 int32 SCENE_NOT_FOUND = 503      # no scene file of that name
+
+# 600-699 contact network (contact_net)
+int32 UNKNOWN_HAND = 601         # no hand cloud of that name (contact_net.core.hands, or the node's hand_cloud_dir)
+int32 CHECKPOINT_UNAVAILABLE = 602  # no usable network checkpoint (missing, unreadable, or none shipped yet)
 
 int32 value

@@ -1,0 +1,280 @@
+"""Contact network benchmark: latency of both configurations, and (``--quality``) the shipped checkpoint against
+the geometric baseline on unseen objects with the unseen hand. Prints a table, then one JSON line.
+
+Latency (default): one query = 2048 object points + 2048 hand points; per configuration (compact, paper) and
+thread count (1, 2; ``torch.set_num_threads``), the median over ``--repeats`` of
+
+- ``network``: hand encoder + object encoder (FPS, ball query, PointNet++) + both decoders, K = 1 and K = 10
+  latent samples in one batch (untrained weights: latency does not depend on them; batch norm folded as in
+  the predictor);
+- ``query``: ``ContactPredictor.predict`` end to end for K = 1 and 10 (validation, resampling, the network
+  with the hand feature cached per hand name, NMS and the friction-cone program per sample).
+
+Targets on the 2-core development machine: compact ≤ 25 ms per query on 1 thread, paper ≤ 150 ms on 2.
+
+Quality (``--quality``): ``--objects`` meshes of pybullet_data's ``random_urdfs`` (never trained on:
+``contact_net.core.objects`` reserves them), sampled by the data generator's virtual sensor
+(``contact_net.core.surface``), each with ``--motions`` random rigid target motions (translation 1-3 cm along a
+random direction plus a rotation of up to 0.3 rad about a random axis through the centroid), with the unseen
+Allegro hand. A query succeeds when the contacts of the best of K = 10 proposals realise the wrench implied by
+the motion with a friction-cone residual ‖G f − w‖ / ‖w‖ ≤ ``--threshold`` (default 0.05, i.e. 5 %; μ = 0.5,
+normal forces ≤ 10 × the wrench size). The geometric baseline (``contact_net.core.baseline``: the pusher where
+the surface moves into itself and its antipodal point) is scored on the same queries with the same program,
+with one antipodal pair (2 contacts, the issue's baseline) and with two pairs (4 contacts, as many as the
+network may use).
+
+    python bench/contact_net.py [--repeats 20] [--configs compact,paper] [--threads 1,2]
+    python bench/contact_net.py --quality [--checkpoint CKPT] [--objects 50] [--motions 2] [--threshold 0.05]
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import statistics
+import sys
+import time
+from functools import partial
+from pathlib import Path
+
+import numpy as np
+
+# OpenMP threads that spin while waiting stall for whole scheduler slices when another process holds a core
+# (measured here: paper, 2 threads, 120 ms passive vs 860 ms active under load); an explicit setting wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
+
+# This file is named like the package it measures: keep its folder off the import path so that
+# ``import contact_net`` finds the package, not this script.
+_HERE = Path(__file__).resolve().parent
+sys.path[:] = [p for p in sys.path if Path(p or ".").resolve() != _HERE]
+
+
+def median_ms(fn, repeats: int, warmup: int = 3) -> float:
+    for _ in range(warmup):
+        fn()
+    times = []
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return 1e3 * statistics.median(times)
+
+
+def hand_cloud_or_standin(name: str) -> tuple[np.ndarray, str]:
+    try:
+        from contact_net.core.hands import hand_cloud
+
+        return np.asarray(hand_cloud(name), np.float32), name
+    except Exception:  # noqa: BLE001 - any failure: fall back to the stand-in (latency does not depend on it)
+        from contact_net.core.synthetic import palm_hand_cloud
+
+        return palm_hand_cloud(), "stand-in palm"
+
+
+# ------------------------------------------------------------------------------------------------- latency
+
+
+def _network(model, obj, hand, z) -> None:
+    """One forward pass without caching: hand encoder, object encoder, both decoders for the latents z."""
+    import torch
+
+    with torch.inference_mode():
+        model.decode(model.encode(obj, model.encode_hand(hand)), z)
+
+
+def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> list[dict]:
+    import torch
+
+    from contact_net.core.checkpoint import save_checkpoint
+    from contact_net.core.config import NetConfig
+    from contact_net.core.model import ContactNet, encode_inputs
+    from contact_net.core.predictor import ContactPredictor, ContactQuery
+    from contact_net.core.synthetic import box_example
+
+    example = box_example(0)
+    hand, hand_name = hand_cloud_or_standin("leap_hand")
+    rows = []
+    for name in configs:
+        cfg = NetConfig.preset(name)
+        torch.manual_seed(0)
+        model = ContactNet(cfg)
+        ckpt = save_checkpoint(tmp / f"{name}.safetensors", model, cfg)
+        model = model.for_inference()
+        predictor = ContactPredictor(ckpt, hand_cloud=lambda _n: hand)
+        obj = torch.from_numpy(encode_inputs(example, cfg).channels).unsqueeze(0)
+        hand_t = torch.from_numpy(hand).unsqueeze(0)
+        query = ContactQuery(example.points, example.normals, "bench_hand", motion=example.motion,
+                             physics=example.physics)
+        for t in threads:
+            torch.set_num_threads(t)
+            row = {"config": name, "threads": t}
+            for k in (1, 10):
+                z = torch.randn(1, k, cfg.latent_dim, generator=torch.Generator().manual_seed(0))
+
+                row[f"network_k{k}_ms"] = median_ms(partial(_network, model, obj, hand_t, z), repeats)
+                row[f"query_k{k}_ms"] = median_ms(partial(predictor.predict, query, num_samples=k, seed=0),
+                                                  max(3, repeats // 2))
+            rows.append(row)
+            print(f"{name:8s} threads={t}  network K=1 {row['network_k1_ms']:7.1f} ms  K=10 "
+                  f"{row['network_k10_ms']:7.1f} ms   query K=1 {row['query_k1_ms']:7.1f} ms  K=10 "
+                  f"{row['query_k10_ms']:7.1f} ms", flush=True)
+    print(f"(hand cloud: {hand_name}; {torch.__version__}, median of {repeats})")
+    return rows
+
+
+# ------------------------------------------------------------------------------------------------- quality
+
+
+def random_motion(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """A random rigid displacement (N, 3): 1-3 cm translation, rotation ≤ 0.3 rad about the centroid."""
+    from scipy.spatial.transform import Rotation
+
+    t = rng.normal(size=3)
+    t *= rng.uniform(0.01, 0.03) / np.linalg.norm(t)
+    axis = rng.normal(size=3)
+    rot = Rotation.from_rotvec(axis / np.linalg.norm(axis) * rng.uniform(0.0, 0.3))
+    c = points.mean(axis=0)
+    return rot.apply(points - c) + c + t - points
+
+
+def evaluation_clouds(count: int, seed: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
+    import trimesh
+
+    from contact_net.core.objects import evaluation_objects
+    from contact_net.core.surface import SamplingError, sample_surface
+
+    objects = evaluation_objects()
+    rng = np.random.default_rng(seed)
+    order = rng.permutation(len(objects))
+    out = []
+    for i in order:
+        if len(out) >= count:
+            break
+        obj = objects[int(i)]
+        mesh = trimesh.load(obj.mesh, force="mesh")
+        mesh.apply_scale(obj.mesh_scale)
+        try:
+            pts, nrm = sample_surface(mesh, np.random.default_rng([seed, int(i)]))
+        except SamplingError:
+            continue
+        out.append((obj.name, pts.astype(np.float64), nrm.astype(np.float64)))
+    return out
+
+
+def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: float, seed: int,
+            samples: int) -> dict:
+    from contact_net.core.baseline import baseline_residual
+    from contact_net.core.example import physics_vector
+    from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+
+    predictor = ContactPredictor(checkpoint, hand_cloud=hand_cloud_lookup())
+    print(f"checkpoint {predictor.checkpoint_path} ({predictor.cfg.name}); hand allegro_hand (unseen)")
+    t0 = time.perf_counter()
+    clouds = evaluation_clouds(n_objects, seed)
+    print(f"{len(clouds)} random_urdfs objects sampled in {time.perf_counter() - t0:.1f} s")
+    rng = np.random.default_rng(seed)
+    rows = []
+    for name, pts, nrm in clouds:
+        for _ in range(n_motions):
+            q = ContactQuery(pts, nrm, "allegro_hand", motion=random_motion(pts, rng),
+                             physics=physics_vector(friction=0.5))
+            pred = predictor.predict(q, num_samples=samples, max_contacts=4, seed=int(rng.integers(2**31)))
+            base2, _ = baseline_residual(q, max_contacts=2, program=predictor.forces)
+            base4, _ = baseline_residual(q, max_contacts=4, program=predictor.forces)
+            rows.append({"object": name, "network": pred.best.wrench_residual, "contacts": len(
+                pred.best.contact_indices), "baseline2": base2, "baseline4": base4,
+                "time_ms": 1e3 * pred.inference_time_s})
+    def rate(key: str) -> float:
+        return float(np.mean([r[key] <= threshold for r in rows])) if rows else float("nan")
+
+    summary = {
+        "queries": len(rows), "objects": len(clouds), "threshold": threshold, "samples": samples,
+        "network_success": rate("network"), "baseline_pair_success": rate("baseline2"),
+        "baseline_two_pairs_success": rate("baseline4"),
+        "network_median_residual": float(np.median([r["network"] for r in rows])),
+        "baseline_pair_median_residual": float(np.median([r["baseline2"] for r in rows])),
+        "baseline_two_pairs_median_residual": float(np.median([r["baseline4"] for r in rows])),
+        "median_query_ms": float(np.median([r["time_ms"] for r in rows])),
+    }
+    print(f"\n{'':28s} success (residual <= {threshold:g})   median residual")
+    for label, key, res in (("network (best of K)", "network_success", "network_median_residual"),
+                            ("baseline, 1 antipodal pair", "baseline_pair_success", "baseline_pair_median_residual"),
+                            ("baseline, 2 antipodal pairs", "baseline_two_pairs_success",
+                             "baseline_two_pairs_median_residual")):
+        print(f"{label:28s} {100 * summary[key]:6.1f} %                      {summary[res]:.4f}")
+    return summary
+
+
+def write_card_block(card: Path, result: dict, argv: list[str]) -> None:
+    """Replace the quality block of a model card (``contact_net.train.write_model_card``) with ``result``."""
+    from contact_net.train import QUALITY_BEGIN, QUALITY_END
+
+    t = result["threshold"]
+    block = "\n".join([
+        QUALITY_BEGIN,
+        f"`python bench/contact_net.py {' '.join(argv)}`: {result['queries']} rigid queries ({result['objects']} "
+        f"random_urdfs objects x random rigid motions), Allegro hand, best of K = {result['samples']} proposals; "
+        f"success = friction-cone residual |G f - w| / |w| <= {t:g} (mu 0.5).",
+        "",
+        "| contacts from | success | median residual |",
+        "|---|---|---|",
+        f"| network | {100 * result['network_success']:.1f} % | {result['network_median_residual']:.4f} |",
+        f"| geometric baseline, 1 antipodal pair | {100 * result['baseline_pair_success']:.1f} % | "
+        f"{result['baseline_pair_median_residual']:.4f} |",
+        f"| geometric baseline, 2 antipodal pairs | {100 * result['baseline_two_pairs_success']:.1f} % | "
+        f"{result['baseline_two_pairs_median_residual']:.4f} |",
+        "",
+        f"Median query time {result['median_query_ms']:.0f} ms (2 threads, K = {result['samples']}).",
+        QUALITY_END,
+    ])
+    text = card.read_text() if card.exists() else ""
+    if QUALITY_BEGIN in text and QUALITY_END in text:
+        text = text[:text.index(QUALITY_BEGIN)] + block + text[text.index(QUALITY_END) + len(QUALITY_END):]
+    else:
+        text = f"{text}\n{block}\n"
+    card.write_text(text)
+
+
+def main(argv: list[str] | None = None) -> int:
+    import tempfile
+
+    p = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    p.add_argument("--quality", action="store_true", help="success rates instead of latency")
+    p.add_argument("--configs", default="compact,paper")
+    p.add_argument("--threads", default="1,2")
+    p.add_argument("--repeats", type=int, default=20)
+    p.add_argument("--checkpoint", help="--quality: the checkpoint [the shipped one]")
+    p.add_argument("--objects", type=int, default=50)
+    p.add_argument("--motions", type=int, default=2)
+    p.add_argument("--samples", type=int, default=10)
+    p.add_argument("--threshold", type=float, default=0.05)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--card", help="--quality: write the result into this MODEL_CARD.md's quality block")
+    args = p.parse_args(argv)
+    if args.quality:
+        import torch
+
+        torch.set_num_threads(2)
+        result = {"mode": "quality", **quality(args.checkpoint, args.objects, args.motions, args.threshold,
+                                                args.seed, args.samples)}
+        if args.card:
+            write_card_block(Path(args.card), result, argv if argv is not None else sys.argv[1:])
+    else:
+        with tempfile.TemporaryDirectory() as tmp:
+            rows = latency(args.configs.split(","), [int(t) for t in args.threads.split(",")], args.repeats,
+                           Path(tmp))
+        targets = {"compact": (1, 25.0), "paper": (2, 150.0)}
+        checks = {}
+        for name, (t, limit) in targets.items():
+            row = next((r for r in rows if r["config"] == name and r["threads"] == t), None)
+            if row is not None:
+                checks[f"{name}_{t}thread_network_k1_within_{limit:g}ms"] = row["network_k1_ms"] <= limit
+                checks[f"{name}_{t}thread_query_k1_within_{limit:g}ms"] = row["query_k1_ms"] <= limit
+        result = {"mode": "latency", "rows": rows, "targets": checks}
+    print(json.dumps(result, sort_keys=True))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,573 @@
+"""Contact prediction for one object cloud: the network, contact selection, and contact forces (ROS-free).
+
+:class:`ContactPredictor` answers a :class:`ContactQuery` (an object cloud of any size with normals, a hand
+name, a target motion, a region mask, the object type and physical properties) with K proposals, each a
+per-point contact heatmap and force map mapped back onto the *input* points, the contacts selected on it, and
+the forces at those contacts:
+
+1. validation (bad input raises :class:`~contact_common.errors.ContactError` with a code);
+2. resampling to the network's 2048 points (seeded), keeping the index map back to the input;
+3. the network: the object/hand encoders once, the decoders for K standard-normal latent samples in one batch;
+4. contact selection by non-maximum suppression over each heatmap (:func:`select_contacts`, REFERENCE.md §3.1,
+   radius halving until enough peaks), inside the region mask;
+5. rigid (and articulated) objects: the wrench implied by the motion (:func:`~contact_net.core.example.
+   wrench_from_motion`, about the hull centroid) distributed over the contacts by a friction-cone convex
+   program (:class:`FrictionConeProgram`), whose residual says how well the contacts can realise it;
+   deformables: the force map's vector at each contact, scaled by the local target displacement.
+
+Frames and units: everything the caller gives and gets back is in the caller's frame, in metres and newtons.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from contact_common.errors import ContactError
+from contact_net.core.example import MASS, OBJECT_TYPES, PHYSICS_SLOTS, wrench_from_motion
+
+MIN_POINTS = 16
+RIGID_TYPES = ("rigid", "articulated")
+DEFAULT_FRICTION = 0.5  # REFERENCE.md §2.5: the original's inference default for rigid objects
+
+# ---------------------------------------------------------------------------------------------------------------
+# contact selection
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class NMSConfig:
+    """Non-maximum suppression over a heatmap (REFERENCE.md §3.1); ``radius`` in normalised object units."""
+
+    radius: float = 0.2  # × the object's half-size L → metres
+    percentile: float = 90.0  # candidates: points above this percentile of the min-max normalised heat
+    min_group: int = 3  # a peak needs this many candidates within the radius (itself included)
+    min_value: float = 0.25  # normalised heat of a peak
+    min_mean: float = 0.05  # mean normalised heat of its neighbourhood
+    target_contacts: int = 3  # halve the radius until this many peaks (capped by max_contacts) ...
+    max_halvings: int = 3  # ... at most this many times
+
+
+def select_contacts(points: np.ndarray, heat: np.ndarray, radius_m: float, max_contacts: int,
+                    cfg: NMSConfig = NMSConfig(), allowed: np.ndarray | None = None) -> np.ndarray:
+    """Indices of up to ``max_contacts`` heatmap peaks, hottest first.
+
+    ``points (N, 3)`` metres, ``heat (N,)``, ``allowed (N,)`` bool (the region mask; others are never chosen).
+    A point is a peak when it is the hottest candidate within ``radius_m``, has ``min_group`` candidates there,
+    normalised heat above ``min_value`` and neighbourhood mean above ``min_mean``. The radius is halved (up to
+    ``max_halvings`` times) until ``target_contacts`` peaks appear; the largest set found wins. Without any
+    peak the hottest allowed point is returned alone (empty only when nothing is allowed).
+    """
+    heat = np.asarray(heat, dtype=np.float64)
+    ok = np.isfinite(heat) if allowed is None else (np.asarray(allowed, bool) & np.isfinite(heat))
+    if not ok.any() or max_contacts < 1:
+        return np.zeros(0, np.int64)
+    cand_all = np.flatnonzero(ok)
+    h = heat[cand_all]
+    lo, hi = float(h.min()), float(h.max())
+    if hi - lo < 1e-12:
+        return cand_all[:1].astype(np.int64)
+    h = (h - lo) / (hi - lo)
+    keep = h >= np.percentile(h, cfg.percentile)
+    cand, hc = cand_all[keep], h[keep]
+    p = np.asarray(points, dtype=np.float64)[cand]
+    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)  # candidates are ~10 % of the points
+    # A peak has no hotter candidate within the radius (on a plateau the lowest index counts as hotter, so a
+    # plateau gives one peak): the squared distance to the nearest hotter candidate decides it for every radius.
+    order = np.arange(len(cand))
+    hotter = (hc[None, :] > hc[:, None]) | ((hc[None, :] == hc[:, None]) & (order[None, :] < order[:, None]))
+    nearest_hotter = np.where(hotter, d2, np.inf).min(axis=1)
+    target = min(cfg.target_contacts, max_contacts)
+    best = np.zeros(0, np.int64)
+    r = radius_m
+    for _ in range(cfg.max_halvings + 1):
+        near = d2 <= r * r
+        size = near.sum(axis=1)
+        mean = (near @ hc) / size
+        is_peak = (nearest_hotter > r * r) & (size >= cfg.min_group) & (hc > cfg.min_value) & (mean > cfg.min_mean)
+        peaks = np.flatnonzero(is_peak)
+        if len(peaks) > len(best):
+            best = peaks
+        if len(best) >= target:
+            break
+        r *= 0.5
+    if len(best) == 0:
+        return cand_all[int(np.argmax(h))][None].astype(np.int64)
+    best = best[np.argsort(-hc[best], kind="stable")]
+    return cand[best[:max_contacts]].astype(np.int64)
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# contact forces
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ForceSolution:
+    forces: np.ndarray  # (k, 3) world-frame contact forces [N] (pushing into the object)
+    residual: float  # |G f - w| / |w| (0 = realised exactly)
+    status: str
+
+
+def contact_frames(inward_normals: np.ndarray) -> np.ndarray:
+    """(k, 3, 3) rotations whose third column is the inward normal (first two: a deterministic tangent basis)."""
+    n = inward_normals / np.linalg.norm(inward_normals, axis=1, keepdims=True)
+    helper = np.where(np.abs(n[:, :1]) < 0.9, np.array([[1.0, 0.0, 0.0]]), np.array([[0.0, 1.0, 0.0]]))
+    t1 = np.cross(n, helper)
+    t1 /= np.linalg.norm(t1, axis=1, keepdims=True)
+    t2 = np.cross(n, t1)
+    return np.stack([t1, t2, n], axis=2)
+
+
+def grasp_matrix(positions: np.ndarray, frames: np.ndarray) -> np.ndarray:
+    """G (6, 3k): stacked local contact forces → [force; torque about the origin] (positions in consistent units)."""
+    k = len(positions)
+    g = np.zeros((6, 3 * k))
+    for i in range(k):
+        p = positions[i]
+        skew = np.array([[0.0, -p[2], p[1]], [p[2], 0.0, -p[0]], [-p[1], p[0], 0.0]])
+        g[:3, 3 * i:3 * i + 3] = frames[i]
+        g[3:, 3 * i:3 * i + 3] = skew @ frames[i]
+    return g
+
+
+class FrictionConeProgram:
+    """min ‖G f − w‖² over local contact forces f, each in a linearised friction cone with a bounded normal force.
+
+    Each contact's force ``(fx, fy, fz)`` in its frame (z = inward normal) satisfies the ``facets``-sided pyramid
+    inscribed in the Coulomb cone, ``cos θ_j fx + sin θ_j fy ≤ μ cos(π / facets) fz``, and ``f_min ≤ fz ≤ f_max``.
+    The wrench is non-dimensionalised (torque / L, positions / L) and normalised, so ``f_max`` is in units of
+    the wrench's size and the residual is relative. One cvxpy problem per contact count is compiled (DPP) on
+    first use and re-solved with new parameters after that (about 1 ms with Clarabel).
+    """
+
+    def __init__(self, facets: int = 8, f_min: float = 0.0, f_max: float = 10.0, solver: str = "CLARABEL"):
+        self.facets, self.f_min, self.f_max, self.solver = facets, f_min, f_max, solver
+        self._problems: dict[int, tuple] = {}
+
+    def _problem(self, k: int):
+        if k not in self._problems:
+            import cvxpy as cp
+
+            f = cp.Variable(3 * k)
+            g = cp.Parameter((6, 3 * k))
+            w = cp.Parameter(6)
+            mu = cp.Parameter(nonneg=True)
+            theta = np.arange(self.facets) * 2.0 * np.pi / self.facets
+            tang = np.zeros((self.facets * k, 3 * k))
+            normal = np.zeros((self.facets * k, 3 * k))
+            pick = np.zeros((k, 3 * k))
+            for i in range(k):
+                rows = slice(i * self.facets, (i + 1) * self.facets)
+                tang[rows, 3 * i] = np.cos(theta)
+                tang[rows, 3 * i + 1] = np.sin(theta)
+                normal[rows, 3 * i + 2] = math.cos(math.pi / self.facets)
+                pick[i, 3 * i + 2] = 1.0
+            constraints = [tang @ f <= mu * (normal @ f), pick @ f >= self.f_min, pick @ f <= self.f_max]
+            problem = cp.Problem(cp.Minimize(cp.sum_squares(g @ f - w)), constraints)
+            self._problems[k] = (problem, f, g, w, mu)
+        return self._problems[k]
+
+    def solve(self, positions: np.ndarray, inward_normals: np.ndarray, wrench: np.ndarray, friction: float,
+              length_scale: float) -> ForceSolution:
+        """Contact forces realising ``wrench`` ([F, τ], τ about the positions' origin) as well as possible.
+
+        ``positions (k, 3)`` metres, relative to the point the torque is taken about; ``length_scale`` L metres.
+        The returned forces realise ``wrench`` scaled to ``|[F, τ / L]| = 1``.
+        """
+        import cvxpy as cp
+
+        k = len(positions)
+        w = np.asarray(wrench, dtype=np.float64).copy()
+        w[3:] /= length_scale
+        norm = float(np.linalg.norm(w))
+        if k == 0 or norm < 1e-12:
+            return ForceSolution(np.zeros((k, 3)), 1.0 if norm >= 1e-12 else 0.0, "no contacts" if k == 0 else "zero")
+        w /= norm
+        frames = contact_frames(np.asarray(inward_normals, dtype=np.float64))
+        g_mat = grasp_matrix(np.asarray(positions, dtype=np.float64) / length_scale, frames)
+        problem, f, g, wp, mu = self._problem(k)
+        g.value, wp.value, mu.value = g_mat, w, max(0.0, float(friction))
+        try:
+            problem.solve(solver=self.solver)
+        except cp.error.SolverError:
+            problem.solve(solver="OSQP", eps_abs=1e-9, eps_rel=1e-9, max_iter=50_000, polish=True)
+        if f.value is None:
+            return ForceSolution(np.zeros((k, 3)), 1.0, str(problem.status))
+        local = np.asarray(f.value).reshape(k, 3)
+        residual = float(np.linalg.norm(g_mat @ local.reshape(-1) - w))
+        world = np.einsum("kij,kj->ki", frames, local)
+        return ForceSolution(world, min(residual, 1.0), str(problem.status))
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# queries and results
+# ---------------------------------------------------------------------------------------------------------------
+
+
+@dataclass
+class ContactQuery:
+    """One request, in the caller's frame (metres)."""
+
+    points: np.ndarray  # (N, 3)
+    normals: np.ndarray  # (N, 3), outward
+    hand: str
+    motion: np.ndarray | None = None  # (N, 3) target displacement per point [m]
+    target_pose_delta: np.ndarray | None = None  # (4, 4) rigid motion, target = T @ p; used when motion is None
+    region_mask: np.ndarray | None = None  # (N,) 1 = may be touched; None/empty = all
+    object_type: str = "rigid"
+    physics: np.ndarray | None = None  # (6,) PHYSICS_SLOTS raw SI, NaN = absent; None = all absent
+    contact_hint: np.ndarray | None = None  # (N,) in [0, 1]: contacts the caller already wants (channels 10-11)
+
+
+@dataclass
+class ContactProposal:
+    """One latent sample's answer, on the input points."""
+
+    contact: np.ndarray  # (N,) heat in [0, 1]
+    force: np.ndarray  # (N, 3) force-map vectors (largest norm ≈ 1)
+    contact_indices: np.ndarray  # (k,) into the input points, hottest first
+    contact_points: np.ndarray  # (k, 3) metres
+    contact_forces: np.ndarray  # (k, 3) rigid: N; deformable: displacement m
+    wrench_residual: float  # rigid: relative residual of the friction-cone program; NaN for deformables
+    score: float  # higher is better (1 - residual for rigid; mean contact heat for deformables)
+
+
+@dataclass
+class Prediction:
+    proposals: list[ContactProposal]  # best first
+    target_wrench: np.ndarray | None  # (6,) [F N, τ N·m about the query frame's origin], |[F, τ_c / L]| = 1
+    object_scale: float  # L [m]
+    sample_index: np.ndarray  # (2048,) input index of each network point
+    timings: dict[str, float] = field(default_factory=dict)  # seconds per stage
+    inference_time_s: float = 0.0
+
+    @property
+    def best(self) -> ContactProposal:
+        return self.proposals[0]
+
+
+# ---------------------------------------------------------------------------------------------------------------
+# the predictor
+# ---------------------------------------------------------------------------------------------------------------
+
+
+def shipped_checkpoint() -> Path:
+    """The checkpoint shipped with the package (``contact_net/checkpoints/compact.safetensors``)."""
+    from importlib.resources import files
+
+    return Path(str(files("contact_net") / "checkpoints" / "compact.safetensors"))
+
+
+def hand_cloud_lookup(extra_dir: str | Path | None = None) -> Callable[[str], np.ndarray]:
+    """Name → (2048, 6) hand cloud: ``extra_dir/<name>.npy`` first (``contact_net hand-cloud --out``), then
+    :func:`contact_net.core.hands.hand_cloud`. Raises ``KeyError`` for an unknown hand."""
+
+    def lookup(name: str) -> np.ndarray:
+        if not name or "/" in name or name.startswith("."):
+            raise KeyError(name)
+        if extra_dir:
+            path = Path(extra_dir) / f"{name}.npy"
+            if path.is_file():
+                return np.load(path)
+        try:
+            from contact_net.core.hands import hand_cloud
+        except ImportError as exc:  # the hands module is not there: only extra_dir hands are known
+            raise KeyError(name) from exc
+        try:
+            return hand_cloud(name)
+        except (KeyError, ValueError, FileNotFoundError) as exc:
+            raise KeyError(name) from exc
+
+    return lookup
+
+
+class ContactPredictor:
+    """Load a checkpoint once; :meth:`predict` answers queries (see the module docstring)."""
+
+    def __init__(self, checkpoint: str | Path | None = None, *, device: str = "cpu",
+                 hand_cloud: Callable[[str], np.ndarray] | None = None, nms: NMSConfig = NMSConfig(),
+                 forces: FrictionConeProgram | None = None, num_threads: int = 0):
+        import torch
+
+        from contact_net.core.checkpoint import load_checkpoint
+
+        if num_threads > 0:
+            torch.set_num_threads(num_threads)
+        path = Path(checkpoint) if checkpoint else shipped_checkpoint()
+        try:
+            ckpt = load_checkpoint(path)
+        except FileNotFoundError:
+            hint = " (no checkpoint is shipped yet: train one with `contact_net train`)" if not checkpoint else ""
+            raise ContactError("CHECKPOINT_UNAVAILABLE", f"no checkpoint at {path}{hint}") from None
+        except Exception as exc:  # noqa: BLE001 - a broken file must say so, whatever the reader raised
+            raise ContactError("CHECKPOINT_UNAVAILABLE", f"cannot read checkpoint {path}: {exc}") from None
+        self.checkpoint_path = path
+        self.metrics = ckpt.metrics
+        self.cfg = ckpt.net_config
+        self.device = torch.device(device)
+        self.model = ckpt.build_model(self.device).for_inference()
+        self.hand_cloud = hand_cloud or hand_cloud_lookup()
+        self.nms = nms
+        self.forces = forces or FrictionConeProgram()
+        self._hand_features: dict[str, object] = {}
+
+    # ---- inputs -----------------------------------------------------------------------------------------
+    def hand_feature(self, name: str):
+        """The hand encoder's output for a named hand (computed once per hand)."""
+        import torch
+
+        if name not in self._hand_features:
+            try:
+                cloud = np.asarray(self.hand_cloud(name), dtype=np.float32)
+            except KeyError:
+                raise ContactError("UNKNOWN_HAND", f"no hand cloud named {name!r}") from None
+            if cloud.ndim != 2 or cloud.shape[1] != 6 or not np.isfinite(cloud).all():
+                raise ContactError("UNKNOWN_HAND", f"hand cloud {name!r} is not a finite (N, 6) array")
+            with torch.inference_mode():
+                hand = torch.from_numpy(cloud).unsqueeze(0).to(self.device)
+                self._hand_features[name] = self.model.encode_hand(hand)
+        return self._hand_features[name]
+
+    @staticmethod
+    def validate(query: ContactQuery) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """(points, unit normals, motion, region mask (bool), physics) as float64/bool; raises ContactError."""
+        pts = np.asarray(query.points, dtype=np.float64)
+        if pts.ndim != 2 or pts.shape[1] != 3:
+            raise ContactError("INVALID_INPUT", f"points must be (N, 3), got shape {pts.shape}")
+        n = len(pts)
+        if n < MIN_POINTS:
+            raise ContactError("INVALID_INPUT", f"the object cloud has {n} points; at least {MIN_POINTS} are needed")
+        if not np.isfinite(pts).all():
+            raise ContactError("INVALID_INPUT", "the object cloud has NaN or infinite coordinates")
+        if float(np.ptp(pts, axis=0).max()) < 1e-6:
+            raise ContactError("INVALID_INPUT", "the object cloud has no extent (all points coincide)")
+        normals = np.asarray(query.normals, dtype=np.float64)
+        if normals.shape != (n, 3):
+            raise ContactError("INVALID_INPUT", f"normals must be ({n}, 3) like the points, got {normals.shape}")
+        if not np.isfinite(normals).all():
+            raise ContactError("INVALID_INPUT", f"{int((~np.isfinite(normals)).any(1).sum())} normals are NaN or "
+                               "infinite")
+        length = np.linalg.norm(normals, axis=1)
+        if (length < 1e-6).any():
+            raise ContactError("INVALID_INPUT", f"{int((length < 1e-6).sum())} normals have zero length")
+        normals = normals / length[:, None]
+        if query.object_type not in OBJECT_TYPES:
+            raise ContactError("INVALID_INPUT", f"object_type {query.object_type!r} is not one of {OBJECT_TYPES}")
+        mask = np.ones(n, bool) if query.region_mask is None or len(query.region_mask) == 0 else None
+        if mask is None:
+            raw = np.asarray(query.region_mask).reshape(-1)
+            if len(raw) != n:
+                raise ContactError("INVALID_INPUT", f"region_mask has {len(raw)} values for {n} points")
+            mask = raw > 0
+            if not mask.any():
+                raise ContactError("INVALID_INPUT", "region_mask selects no point")
+        if query.motion is not None and len(query.motion) > 0:
+            motion = np.asarray(query.motion, dtype=np.float64)
+            if motion.size != 3 * n:
+                raise ContactError("INVALID_INPUT", f"point motion has {motion.size} values; {n} points need {3 * n}")
+            motion = motion.reshape(n, 3)
+        elif query.target_pose_delta is not None:
+            t = np.asarray(query.target_pose_delta, dtype=np.float64)
+            if t.shape != (4, 4) or not np.isfinite(t).all():
+                raise ContactError("INVALID_INPUT", "target_pose_delta must be a finite 4x4 transform")
+            motion = pts @ t[:3, :3].T + t[:3, 3] - pts
+        else:
+            raise ContactError("INVALID_INPUT", "no motion: give point_motion or target_pose_delta")
+        if not np.isfinite(motion).all():
+            raise ContactError("INVALID_INPUT", "the point motion has NaN or infinite values")
+        peak = float(np.linalg.norm(motion, axis=1).max())
+        if peak < 1e-9:
+            raise ContactError("INVALID_INPUT", "the target motion is zero everywhere: there is nothing to do")
+        physics = (np.full(len(PHYSICS_SLOTS), np.nan) if query.physics is None
+                   else np.asarray(query.physics, dtype=np.float64).reshape(-1))
+        if physics.shape != (len(PHYSICS_SLOTS),):
+            raise ContactError("INVALID_INPUT", f"physics must have {len(PHYSICS_SLOTS)} slots {PHYSICS_SLOTS}")
+        bad = [PHYSICS_SLOTS[i] for i in range(len(physics)) if np.isfinite(physics[i]) and physics[i] < 0]
+        if bad or np.isinf(physics).any():
+            raise ContactError("INVALID_INPUT", f"physical properties must be finite and >= 0 (NaN = absent): {bad}")
+        if query.contact_hint is not None and len(query.contact_hint) not in (0, n):
+            raise ContactError("INVALID_INPUT", f"contact_hint has {len(query.contact_hint)} values for {n} points")
+        return pts, normals, motion, mask, physics
+
+    # ---- prediction ---------------------------------------------------------------------------------------
+    def predict(self, query: ContactQuery, num_samples: int = 10, max_contacts: int = 4,
+                seed: int = 0) -> Prediction:
+        """K = ``num_samples`` proposals, best first (see the module docstring). Raises ContactError."""
+        import torch
+
+        from contact_net.core.model import encode_inputs
+
+        t_start = time.perf_counter()
+        timings: dict[str, float] = {}
+        if not 1 <= num_samples <= 64:
+            raise ContactError("INVALID_INPUT", f"num_samples must be in 1..64, got {num_samples}")
+        if not 1 <= max_contacts <= 4:
+            raise ContactError("INVALID_INPUT", f"max_contacts must be in 1..4, got {max_contacts}")
+        pts, normals, motion, mask, physics = self.validate(query)
+        hand_feat = self.hand_feature(query.hand)
+        n = len(pts)
+        rng = np.random.default_rng(seed)
+        idx = _resample(n, self.cfg.num_points, rng)
+        hint = None
+        if query.contact_hint is not None and len(query.contact_hint):
+            hint = np.asarray(query.contact_hint, dtype=np.float32)[idx]
+        sub = _Sub(pts[idx], normals[idx], mask[idx].astype(np.uint8), motion[idx], physics)
+        enc = encode_inputs(sub, self.cfg, hint=hint)
+        timings["prepare_s"] = time.perf_counter() - t_start
+
+        t0 = time.perf_counter()
+        with torch.inference_mode():
+            obj = torch.from_numpy(enc.channels).unsqueeze(0).to(self.device)
+            cond = self.model.encode(obj, hand_feat)
+            gen = torch.Generator().manual_seed(int(seed))
+            z = self.model.sample_latents(1, num_samples, gen, self.device)
+            heat_t, force_t = self.model.decode(cond, z)
+        heat = heat_t[0].float().cpu().numpy().clip(0.0, 1.0)  # (K, 2048)
+        force = force_t[0].float().cpu().numpy()  # (K, 2048, 3)
+        timings["network_s"] = time.perf_counter() - t0
+
+        t0 = time.perf_counter()
+        back = _back_map(pts, sub.points, idx)
+        rigid = query.object_type in RIGID_TYPES
+        allowed = mask[idx]
+        target = None
+        if rigid:
+            centre, inertia, moving = rigid_reference(pts, motion, query.object_type)
+            allowed = allowed & moving[idx]
+            wrench, _ = wrench_from_motion(pts[moving] - centre, motion[moving], inertia)
+            friction = physics[0] if np.isfinite(physics[0]) and physics[0] > 0 else DEFAULT_FRICTION
+            target = _scaled_wrench(wrench, enc.scale, centre)
+        radius = self.nms.radius * enc.scale
+        proposals = []
+        solved: dict[tuple[int, ...], ForceSolution] = {}  # samples often agree on their contacts
+        for s in range(num_samples):
+            peaks = select_contacts(sub.points, heat[s], radius, max_contacts, self.nms, allowed)
+            contact_idx = idx[peaks]
+            if rigid:
+                key = tuple(int(i) for i in contact_idx)
+                if key not in solved:
+                    solved[key] = self.forces.solve(pts[contact_idx] - centre, -normals[contact_idx], wrench,
+                                                    friction, enc.scale)
+                sol = solved[key]
+                forces, residual, score = sol.forces, sol.residual, 1.0 - sol.residual
+            else:
+                forces = _deformable_forces(sub.points, sub.motion, force[s], peaks, radius)
+                residual, score = math.nan, float(heat[s, peaks].mean()) if len(peaks) else 0.0
+            proposals.append(ContactProposal(
+                contact=heat[s][back].astype(np.float32), force=force[s][back].astype(np.float32),
+                contact_indices=contact_idx.astype(np.int64), contact_points=pts[contact_idx],
+                contact_forces=np.asarray(forces, dtype=np.float64).reshape(-1, 3), wrench_residual=residual,
+                score=float(score)))
+        proposals.sort(key=lambda p: -p.score)  # stable: equal scores keep the sample order
+        timings["contacts_s"] = time.perf_counter() - t0
+        total = time.perf_counter() - t_start
+        return Prediction(proposals, target, enc.scale, idx, timings, total)
+
+
+@dataclass
+class _Sub:
+    points: np.ndarray
+    normals: np.ndarray
+    region_mask: np.ndarray
+    motion: np.ndarray
+    physics: np.ndarray
+
+
+def _resample(n: int, target: int, rng: np.random.Generator) -> np.ndarray:
+    """Indices (target,) into n input points: a random subset, or every point plus random repeats."""
+    if n > target:
+        return np.sort(rng.choice(n, size=target, replace=False))
+    if n == target:
+        return np.arange(n)
+    return np.concatenate([np.arange(n), rng.choice(n, size=target - n, replace=True)])
+
+
+def _back_map(points: np.ndarray, sampled: np.ndarray, idx: np.ndarray) -> np.ndarray:
+    """For each input point, the network point that carries its value (itself when sampled, else the nearest)."""
+    n = len(points)
+    back = np.full(n, -1, np.int64)
+    back[idx[::-1]] = np.arange(len(idx))[::-1]  # first occurrence of each sampled input point
+    missing = back < 0
+    if missing.any():
+        from scipy.spatial import cKDTree
+
+        back[missing] = cKDTree(sampled).query(points[missing])[1]
+    return back
+
+
+def rigid_reference(points: np.ndarray, motion: np.ndarray,
+                    object_type: str) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(hull centroid [m], inertia (3, 3) about it [kg m², the module's unit mass], moving-point mask) of the body
+    the motion moves. Rigid: every point moves. Articulated: the part whose displacement exceeds 5 % of the
+    largest (the network's contacts are restricted to it)."""
+    norms = np.linalg.norm(motion, axis=1)
+    moving = np.ones(len(points), bool) if object_type == "rigid" else norms > 0.05 * norms.max()
+    if moving.sum() < 4:
+        moving = np.ones(len(points), bool)
+    centre, inertia = _hull_centroid_inertia(points[moving])
+    return centre, inertia, moving
+
+
+def _hull_centroid_inertia(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Centre of mass and inertia about it of the uniform convex hull of ``points`` with the module's unit mass
+    (what :func:`~contact_net.core.example.hull_inertia` computes through trimesh, in a quarter of the time):
+    tetrahedra from an interior point to each outward-oriented hull facet. Flat clouds fall back to
+    :func:`~contact_net.core.example.hull_inertia`'s point-mass model about the mean."""
+    from scipy.spatial import ConvexHull, QhullError
+
+    pts = np.asarray(points, dtype=np.float64)
+    try:
+        hull = ConvexHull(pts)
+    except (QhullError, ValueError):
+        hull = None
+    if hull is not None and hull.volume > 1e-12:
+        ref = pts[hull.vertices].mean(axis=0)
+        tri = pts[hull.simplices] - ref  # (F, 3 vertices, 3)
+        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+        flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0
+        b, c = np.where(flip[:, None], c, b), np.where(flip[:, None], b, c)
+        vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
+        total = float(vol.sum())
+        com = (vol[:, None] * (a + b + c)).sum(axis=0) / (4.0 * total)
+        s = a + b + c
+        second = np.einsum("f,fij->ij", vol / 20.0, np.einsum("fi,fj->fij", a, a) + np.einsum("fi,fj->fij", b, b)
+                           + np.einsum("fi,fj->fij", c, c) + np.einsum("fi,fj->fij", s, s))
+        density = MASS / total
+        inertia_ref = density * (np.trace(second) * np.eye(3) - second)
+        inertia = inertia_ref - MASS * (np.dot(com, com) * np.eye(3) - np.outer(com, com))
+        return com + ref, inertia
+    centre = pts.mean(axis=0)  # the same point-mass fallback as hull_inertia's
+    r = pts - centre
+    inertia = MASS / len(pts) * (np.einsum("ij,ij->", r, r) * np.eye(3) - r.T @ r) + 1e-9 * np.eye(3)
+    return centre, inertia
+
+
+def _scaled_wrench(wrench_c: np.ndarray, scale: float, centre: np.ndarray) -> np.ndarray:
+    """The unit wrench about the centroid → |[F, τ_c / L]| = 1, torque moved to the query frame's origin."""
+    w = np.asarray(wrench_c, dtype=np.float64).copy()
+    norm = float(np.linalg.norm(np.concatenate([w[:3], w[3:] / scale])))
+    w = w / norm if norm > 0 else w
+    return np.concatenate([w[:3], w[3:] + np.cross(centre, w[:3])])
+
+
+def _deformable_forces(points: np.ndarray, motion: np.ndarray, force: np.ndarray, peaks: np.ndarray,
+                       radius: float) -> np.ndarray:
+    """Per contact: the force map's direction at the peak, with the length of the mean target displacement of
+    the points within ``radius`` (metres): how far the gripper should move the contact."""
+    out = np.zeros((len(peaks), 3))
+    for i, p in enumerate(peaks):
+        near = np.linalg.norm(points - points[p], axis=1) <= radius
+        local = motion[near].mean(axis=0)
+        direction = force[p]
+        norm = float(np.linalg.norm(direction))
+        if norm < 1e-6:
+            out[i] = local
+        else:
+            out[i] = direction / norm * float(np.linalg.norm(local))
+    return out
