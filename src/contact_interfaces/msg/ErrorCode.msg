@@ -7,7 +7,7 @@
 #
 # Codes are grouped by stage so a code alone tells where it came from:
 #   0-99 generic, 100-199 perception, 200-299 planning, 300-399 contact synthesis,
-#   400-499 hand/arm control, 500-599 simulation, 600-699 contact network.  Stages add their own codes here.
+#   400-499 hand/arm control, 500-599 simulation.  Stages add their own codes here.
 #
 # This message itself is only a namespace for the constants (and may carry a code
 # where a standalone value is useful, e.g. in diagnostics).
@@ -29,6 +29,10 @@ int32 MODEL_UNAVAILABLE = 102    # a detector's weights are not at the configure
 int32 START_IN_COLLISION = 201   # the start pose collides (not repaired: the caller's state is wrong)
 int32 WAYPOINT_UNREACHABLE = 202 # no valid pose near a waypoint, or no path to it within the budget
 
+# 300-399 contact synthesis (contact_net)
+int32 UNKNOWN_HAND = 301         # no hand cloud of that name (contact_net.core.hands, or the node's hand_cloud_dir)
+int32 CHECKPOINT_UNAVAILABLE = 302  # no usable network checkpoint (missing, unreadable, or none shipped yet)
+
 # 400-499 hand/arm control
 int32 TRAJECTORY_REJECTED = 401  # outside joint position/velocity limits, unknown joints, bad timing
 int32 ESTOP_ACTIVE = 402         # the driver is e-stopped; call ~/enable first
@@ -38,9 +42,5 @@ int32 HARDWARE_FAULT = 403       # the bus or controller reported an error / dis
 int32 UNKNOWN_OBJECT = 501       # no scene object of that name
 int32 UNKNOWN_JOINT = 502        # the object has no joint of that name
 int32 SCENE_NOT_FOUND = 503      # no scene file of that name
-
-# 600-699 contact network (contact_net)
-int32 UNKNOWN_HAND = 601         # no hand cloud of that name (contact_net.core.hands, or the node's hand_cloud_dir)
-int32 CHECKPOINT_UNAVAILABLE = 602  # no usable network checkpoint (missing, unreadable, or none shipped yet)
 
 int32 value
