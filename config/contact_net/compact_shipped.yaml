@@ -1,5 +1,5 @@
 # contact_net experiment config of the shipped checkpoint: the 'compact' network with a training schedule
-# that fits this project's 2-core CPU machine in about an hour (see contact_net/checkpoints/MODEL_CARD.md);
+# that fits this project's 2-core CPU machine in under an hour (see contact_net/checkpoints/MODEL_CARD.md);
 # lengths in normalised object units (the cloud inside [-1, 1]^3).
 net:
   name: compact
@@ -44,7 +44,7 @@ net:
   decoder_hidden: 32
   motion_normalisation: max_norm
 train:
-  steps: 4000
+  steps: 3000
   batch_size: 16
   lr: 0.001
   lr_final_fraction: 0.1
