@@ -141,9 +141,9 @@ def test_bad_inputs_are_answered_with_codes_and_the_node_keeps_serving(node, ros
     assert call(ros, make_request(num_samples=1)).success
 
 
-def test_without_a_checkpoint_the_node_serves_and_says_why(launch, ros, tmp_path):
-    """An explicitly configured missing checkpoint refuses to start; a missing *default* (shipped) one starts
-    and answers CHECKPOINT_UNAVAILABLE."""
+def test_default_checkpoint_serves_or_the_node_says_why(launch, ros, tmp_path):
+    """An explicitly configured missing checkpoint refuses to start; the default (shipped) one serves a real
+    hand's request, or, where none is shipped, the node starts and answers CHECKPOINT_UNAVAILABLE."""
     from contact_interfaces.srv import PredictContacts
     from contact_net.core.predictor import shipped_checkpoint
 
@@ -151,9 +151,13 @@ def test_without_a_checkpoint_the_node_serves_and_says_why(launch, ros, tmp_path
                  node_name="heatmap_missing")
     assert bad.wait(60) == 2, bad.output()
     assert "no checkpoint" in bad.output()
-    if shipped_checkpoint().exists():
-        return
     default = launch("heatmap_node", node_name="heatmap_default", remap={SERVICE: "predict_contacts_default"})
+    if shipped_checkpoint().exists():  # the shipped network answers for a real hand, unseen in training
+        res = ros.call(PredictContacts, "predict_contacts_default", make_request(hand="allegro_hand"), timeout=120.0)
+        assert res.success, res.message
+        assert len(res.heatmaps) >= 1 and len(res.heatmaps[0].contact_indices) >= 1
+        assert default.alive()
+        return
     res = ros.call(PredictContacts, "predict_contacts_default", make_request(), timeout=60.0)
     assert not res.success and res.error_code == error_code("CHECKPOINT_UNAVAILABLE"), res.message
     assert "contact_net train" in res.message and default.alive()
