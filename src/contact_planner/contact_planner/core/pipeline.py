@@ -74,6 +74,11 @@ class PlannerConfig:
     limits: MotionLimits = field(default_factory=MotionLimits)
 
     def __post_init__(self) -> None:
+        if self.search_checker not in ("spheres", "exact"):
+            raise ValueError(f"search_checker must be 'spheres' or 'exact', got {self.search_checker!r}")
+        for name in ("geodesic_time_fraction", "coarse_time_fraction"):
+            if not 0 < getattr(self, name) <= 1:
+                raise ValueError(f"{name} must be in (0, 1]")
         if self.collision_backend not in BACKENDS:
             raise ValueError(f"collision_backend must be one of {BACKENDS}, got {self.collision_backend!r}")
         for name in ("margin_m", "clearance_cap_m"):
