@@ -144,7 +144,8 @@ def representation_table(p, margin: float, n_poses: int = 400, seed: int = 0) ->
             "free_poses": int(truth.sum()),
         })
 
-    row("spheres+grid+kdtree (default)", build_grid, lambda q: checker.clearance(q[None], threshold)[0] >= threshold)
+    row("sphere tree vs cell grid (default, numba)", build_grid,
+        lambda q: bool(checker.is_valid(q[None], threshold)[0]))
     t = time.perf_counter()
     fcl_checker = FclCollisionChecker(obj, scene, margin, extra_m=threshold)
     row("spheres (fcl) vs point BVH (fcl)", build_grid + time.perf_counter() - t,

@@ -126,7 +126,9 @@ def test_bad_inputs_are_answered_with_codes_and_the_node_keeps_serving(planner_n
 def test_two_million_point_scene_is_answered_within_the_budget(planner_node, ros):
     problem = make_problem("wall", "box", 5)
     rng = np.random.default_rng(0)
-    big = np.vstack([problem.scene_points, rng.uniform([-1, -1, -0.3], [1, 1, -0.01], (2_000_000, 3))])
+    # A dense floor slab under the whole workspace: inside the region the object can reach, so none of it may be
+    # cropped away and the planner has to downsample it.
+    big = np.vstack([problem.scene_points, rng.uniform([-0.5, -0.5, -0.03], [0.5, 0.5, -0.005], (2_000_000, 3))])
     res = call(ros, request_for(problem, scene_points=big.astype(np.float32), planning_time=5.0), timeout=120.0)
     if res.success:
         assert "downsampled" in res.message

@@ -146,11 +146,21 @@ def test_voxel_downsample_keeps_every_point_within_the_inflation():
     assert d.max() <= inflation + 1e-12
 
 
-def test_grid_bound_never_exceeds_the_true_distance(wall, wall_parts):
+def test_cell_grid_nearest_is_exact_within_the_bound(wall, wall_parts):
     _, scene, _, _, tree = wall_parts
-    q = np.random.default_rng(4).uniform(wall.bounds_lo, wall.bounds_hi, (5000, 3))
-    d, _ = tree.query(q)
-    assert np.all(scene.grid_bound(q) <= d + 1e-12)
+    rng = np.random.default_rng(4)
+    # Queries spread over the workspace, plus some right next to scene points (where the scan does the work);
+    # all in the workspace: scene points beyond the crop around it are unknown to the grid, by design.
+    inside = np.all((wall.scene_points >= wall.bounds_lo) & (wall.scene_points <= wall.bounds_hi), axis=1)
+    near_scene = wall.scene_points[inside][rng.choice(int(inside.sum()), 1000)] + rng.normal(0, 0.01, (1000, 3))
+    q = np.r_[rng.uniform(wall.bounds_lo, wall.bounds_hi, (4000, 3)), near_scene]
+    for ub in (0.004, 0.03, 0.08):
+        d, _ = tree.query(q)
+        ours = scene.nearest(q, ub)
+        near = d < ub
+        assert near.any() and (~near).any()
+        assert np.allclose(ours[near], d[near], atol=1e-12)
+        assert np.all(ours[~near] == ub)
 
 
 def test_clearance_is_a_lower_bound_and_exact_near_obstacles(wall, wall_parts):
@@ -164,6 +174,18 @@ def test_clearance_is_a_lower_bound_and_exact_near_obstacles(wall, wall_parts):
     near = ours < need
     assert near.sum() > 20  # the sample does reach the obstacles
     assert np.allclose(ours[near], true[near], atol=1e-9)
+
+
+def test_stopping_early_decides_validity_like_the_full_clearance(wall, wall_parts):
+    _obj, _, checker, _, _tree = wall_parts
+    poses = random_poses(np.random.default_rng(8), wall.bounds_lo, wall.bounds_hi, 400)
+    for threshold in (0.0005, 0.002):
+        full = checker.clearance(poses, 0.01)
+        early = checker.clearance(poses, 0.01, stop_below=threshold)
+        assert np.array_equal(full < threshold, early < threshold)
+        assert (full < threshold).any() and (full >= threshold).any()
+        valid = full >= threshold
+        assert np.array_equal(early[valid], full[valid])  # nothing stopped early: the same value
 
 
 def test_coarse_clearance_is_a_lower_bound_within_a_fine_sphere_of_exact(wall, wall_parts):

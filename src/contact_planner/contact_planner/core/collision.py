@@ -11,16 +11,16 @@ direction and is exact where it matters (near obstacles):
   centres; the voxel half-diagonal is then added to the margin (conservative).
 - :class:`SceneModel` — the scene's points cropped to where the object can reach (the workspace grown by the
   object's radius and the largest clearance ever reported), voxel-downsampled only when more than
-  ``max_points`` remain (the half-diagonal again goes into the margin), stored twice:
-  a **distance grid** (broad phase: Euclidean distance transform of the occupied cells; a lower bound on the
-  distance to the nearest point anywhere in a cell is ``EDT − √3·h``) and a **k-d tree of the points** (exact
-  narrow phase).
-- :class:`CollisionChecker` — clearance of poses: per sphere the grid bound, then (only where that bound is
-  below what the caller needs) the exact centre distance from the k-d tree, then (only for spheres still below)
-  the same for their fine spheres, then (only for fine spheres still below) the exact distance of each of their
-  points. ``exact=False`` stops at the fine spheres: a cheaper, still conservative clearance for the search.
-  The result is a lower bound on the true point clearance, exact
-  whenever it is below ``need``. Vectorised over many poses at once (a motion's samples are checked together).
+  ``max_points`` remain (the half-diagonal again goes into the margin), sorted into a **uniform cell grid
+  with a summed-area table of its counts**: the nearest point within a distance ``ub`` is found by scanning
+  the cells within ``ub`` — after eight look-ups have said whether they hold any point at all.
+- :class:`CollisionChecker` — clearance of poses: per sphere the exact distance of its centre to the scene
+  (within what the caller needs), then (only where that is below what the caller needs) the same for its
+  fine spheres, then (only for fine spheres still below) the exact distance of each of their points.
+  ``exact=False`` stops at the fine spheres: a cheaper, still conservative clearance for the search.
+  The result is a lower bound on the true point clearance, exact whenever it is below ``need``. The loops
+  over poses, spheres and points, and conservative advancement along a motion, are compiled with numba
+  (:mod:`.kernels`): OMPL asks one pose or motion at a time, so per-call overhead is the cost to remove.
 
 :class:`FclCollisionChecker` is the python-fcl form of the same test (the sphere set as ``fcl.Sphere`` objects
 inflated by the margin, the scene points as an ``fcl.BVHModel``); it answers yes/no only, so motions are then
@@ -33,8 +33,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import ndimage
-from scipy.spatial import cKDTree
 
 from contact_planner.core.geometry import as_poses, quaternion_to_matrix
 
@@ -181,12 +179,14 @@ def fit_sphere_tree(points: np.ndarray, n_spheres: int):
 
 @dataclass
 class SceneModel:
-    """Scene points near the reachable region, their k-d tree and a coarse distance grid."""
+    """Scene points near the reachable region, sorted into a uniform cell grid with a summed-area table of the
+    per-cell counts (:func:`~.kernels.build_cell_index`): "nearest point within ``ub``" costs eight look-ups when
+    the cells around the query are empty, and a scan of their points otherwise."""
 
-    points: np.ndarray  # (M, 3) planning frame (cropped, maybe downsampled)
-    tree: cKDTree | None
-    grid: np.ndarray  # (X, Y, Z): lower bound on the distance [m] from anywhere in a cell to a point
-    grid_origin: np.ndarray  # (3,) corner of cell (0, 0, 0)
+    points: np.ndarray  # (M, 3) planning frame (cropped, maybe downsampled), sorted by cell
+    cell_start: np.ndarray  # (C + 1,) int32: cell c's points are points[cell_start[c]:cell_start[c + 1]]
+    counts: np.ndarray  # (X + 1, Y + 1, Z + 1) int32 summed-area table of the per-cell point counts
+    origin: np.ndarray  # (3,) corner of cell (0, 0, 0)
     cell_m: float
     inflation_m: float  # distance every raw point is within of ``points`` (0 unless downsampled)
     clearance_cap_m: float  # clearances above this are reported as this (points beyond the crop are unknown)
@@ -202,61 +202,46 @@ class SceneModel:
         reach_m: float,
         clearance_cap_m: float,
         max_points: int = 300_000,
-        max_grid_cells: int = 32_768,
-        min_cell_m: float = 0.005,
+        max_cells: int = 262_144,
+        min_cell_m: float = 0.008,
     ) -> SceneModel:
         """Build from raw finite points ``(M, 3)``.
 
         ``reach_m``: how far outside the position bounds an object point plus the margin can get (object radius +
         margin); points farther than ``reach_m + clearance_cap_m`` outside the bounds are dropped, which is why
-        clearances are capped at ``clearance_cap_m``.
+        clearances are capped at ``clearance_cap_m``. The cells are the smallest of at least ``min_cell_m`` that
+        keep the grid within ``max_cells`` (it is rebuilt per request: its size is build time).
         """
+        from contact_planner.core.kernels import build_cell_index
+
         raw = np.asarray(points, dtype=np.float64).reshape(-1, 3)
         lo = np.asarray(bounds_lo, dtype=np.float64) - (reach_m + clearance_cap_m)
         hi = np.asarray(bounds_hi, dtype=np.float64) + (reach_m + clearance_cap_m)
         inside = np.all((raw >= lo) & (raw <= hi), axis=1)
         pts = raw[inside]
         pts, inflation, voxel = downsample_to(pts, max_points, max(min_cell_m * 0.5, 1e-3))
-        tree = cKDTree(pts, balanced_tree=False, compact_nodes=False) if len(pts) else None
-
         extent = hi - lo
-        cell = max(min_cell_m, float(np.cbrt(np.prod(extent) / max_grid_cells)))
+        cell = max(min_cell_m, float(np.cbrt(np.prod(extent) / max_cells)))
         dims = np.maximum(1, np.ceil(extent / cell).astype(np.int64))
-        if len(pts):
-            idx = np.minimum(((pts - lo) / cell).astype(np.int64), dims - 1)
-            free = np.ones(tuple(dims), dtype=bool)
-            free[idx[:, 0], idx[:, 1], idx[:, 2]] = False
-            edt = ndimage.distance_transform_edt(free, sampling=cell)
-            # Query point and scene point are each within half a cell diagonal of their cell centres.
-            grid = edt - SQRT3 * cell - inflation
-        else:
-            grid = np.full(tuple(dims), clearance_cap_m + reach_m + 1.0)
-        return cls(pts, tree, grid, lo, cell, inflation, clearance_cap_m, raw_count=len(raw), downsample_voxel_m=voxel)
+        while int(np.prod(dims)) > max_cells:  # ceil can overshoot by a few rows
+            cell *= 1.02
+            dims = np.maximum(1, np.ceil(extent / cell).astype(np.int64))
+        sorted_pts, cell_start, counts = build_cell_index(np.ascontiguousarray(pts), lo, 1.0 / cell, dims)
+        return cls(sorted_pts, cell_start, counts, lo, cell, inflation, clearance_cap_m, raw_count=len(raw),
+                   downsample_voxel_m=voxel)
 
-    def __post_init__(self) -> None:
-        self._flat = self.grid.ravel()
-        self._dims_max = np.asarray(self.grid.shape, dtype=np.int64) - 1
-        self._strides = np.array([self.grid.shape[1] * self.grid.shape[2], self.grid.shape[2], 1], dtype=np.int64)
-        self._inv_cell = 1.0 / self.cell_m
+    @property
+    def index(self) -> tuple:
+        """The arrays the kernels take: (points, cell_start, counts, origin, 1 / cell)."""
+        return self.points, self.cell_start, self.counts, self.origin, 1.0 / self.cell_m
 
-    def grid_bound(self, xyz: np.ndarray) -> np.ndarray:
-        """Lower bound on the distance [m] from each query point ``(..., 3)`` to the scene.
+    def nearest(self, xyz: np.ndarray, ub: float) -> np.ndarray:
+        """Distance [m] from each query point ``(Q, 3)`` to the nearest scene point, or ``ub`` when none is
+        closer (also for queries outside the grid: only points inside it are known)."""
+        from contact_planner.core.kernels import nearest_many
 
-        Query points outside the grid are clamped to its border cells, so callers keep them inside (every object
-        point is: the grid spans the position bounds grown by more than the object's radius).
-        """
-        idx = ((xyz - self.grid_origin) * self._inv_cell).astype(np.int64)
-        np.clip(idx, 0, self._dims_max, out=idx)
-        return self._flat[idx @ self._strides]
-
-
-def _expand(offsets: np.ndarray, groups: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Every member index ``offsets[g] .. offsets[g + 1] - 1`` of each group in ``groups``, concatenated, and
-    where each group's members start in the result (no Python loop over groups)."""
-    counts = offsets[groups + 1] - offsets[groups]
-    starts = np.concatenate([[0], np.cumsum(counts)[:-1]])
-    within = np.arange(int(counts.sum())) - np.repeat(starts, counts)
-    return np.repeat(offsets[groups], counts) + within, starts
+        q = np.ascontiguousarray(np.asarray(xyz, dtype=np.float64).reshape(-1, 3))
+        return nearest_many(q, float(ub), *self.index)
 
 
 # --------------------------------------------------------------------------------------------------- checker
@@ -268,7 +253,10 @@ class CollisionChecker:
     ``clearance(poses, need)`` returns, per pose, a lower bound on that value, capped at the scene's
     ``clearance_cap_m``, and (with ``exact=True``) exact for the represented point sets whenever it is below
     ``min(need, point_need_cap_m)`` — so validity at a threshold ≤ ``point_need_cap_m`` is decided exactly.
-    With ``exact=False`` refinement stops at the fine spheres (see :meth:`coarse`). ``checks`` counts poses.
+    Per sphere: the exact distance of its centre to the scene within ``need + radius``; only where that bound is
+    below ``point_need`` its fine spheres the same way, and only for fine spheres still below, each of their
+    points. With ``exact=False`` refinement stops at the fine spheres (see :meth:`coarse`). ``checks`` counts
+    poses. The loops are compiled (:mod:`.kernels`).
     """
 
     provides_clearance = True
@@ -281,79 +269,73 @@ class CollisionChecker:
         # Every clearance is measured from the represented points; the raw points are within these of them.
         self.inflation_m = self.margin_m + obj.inflation_m + scene.inflation_m
         self.cap = scene.clearance_cap_m
-        self._radii = obj.radii + self.inflation_m
-        self._fine_radii = obj.fine_radii + self.inflation_m
-        # A k-d tree query costs more the farther it may search (measured: 2048 points, 0.6 ms within 5 mm,
-        # 2.7 ms within 5 cm, 60 ms within 20 cm), so refinement stops at these clearances: beyond them the
-        # coarser bound is returned, which only makes a motion check split once more.
-        self.sphere_need_cap_m = float(sphere_need_cap_m)
+        # A look-up scans the cells within need + radius, so refinement stops at these clearances: beyond them
+        # the bound found so far is returned, which only makes a motion check split once more.
+        self.sphere_need_cap_m = min(float(sphere_need_cap_m), self.cap)
         self.point_need_cap_m = float(point_need_cap_m)
         # exact=False stops at the fine spheres: still a lower bound on the clearance (so never wrong in the unsafe
         # direction), within a fine sphere's radius of the exact value, and several times cheaper near obstacles.
         self.exact = bool(exact)
         self.checks = 0
+        self._params = np.array([self.sphere_need_cap_m, self.point_need_cap_m, float(self.exact), self.inflation_m,
+                                 self.cap])
+        self._counter = np.zeros(1, np.int64)
+        self.empty = len(scene.points) == 0
+        self.arrays = (
+            self._params, np.ascontiguousarray(obj.centers), obj.radii + self.inflation_m, obj.children,
+            np.ascontiguousarray(obj.fine_centers), obj.fine_radii + self.inflation_m, obj.fine_offsets,
+            np.ascontiguousarray(obj.points[obj.order]), *scene.index,
+        )
 
     def coarse(self) -> CollisionChecker:
         """The same test stopping at the fine spheres (``exact=False``), sharing the object and scene models."""
         return CollisionChecker(self.object, self.scene, self.margin_m, sphere_need_cap_m=self.sphere_need_cap_m,
                                 point_need_cap_m=self.point_need_cap_m, exact=False)
 
-    def clearance(self, poses: np.ndarray, need: float) -> np.ndarray:
-        poses = as_poses(poses)
-        n = len(poses)
-        self.checks += n
-        obj, scene = self.object, self.scene
-        if scene.tree is None:
-            return np.full(n, self.cap)
-        sphere_need = min(need, self.sphere_need_cap_m)
-        point_need = min(need, self.point_need_cap_m)
-        rot = quaternion_to_matrix(poses[:, 3:])  # (P, 3, 3)
-        trans = poses[:, :3]
-        centers = np.matmul(obj.centers, rot.transpose(0, 2, 1)) + trans[:, None, :]  # (P, K, 3)
-        radii = self._radii  # sphere radii + inflation, (K,)
-        bound = scene.grid_bound(centers) - radii  # (P, K) sphere clearance lower bounds
-        low = bound < sphere_need
-        if low.any():
-            pp, kk = np.nonzero(low)
-            ub = sphere_need + radii[kk]
-            d, _ = scene.tree.query(centers[pp, kk], k=1, distance_upper_bound=float(ub.max()))
-            exact = np.where(d >= ub, sphere_need, d - radii[kk])  # beyond ub: at least sphere_need
-            bound[pp, kk] = np.maximum(bound[pp, kk], exact)
-            still = exact < point_need
-            if still.any():
-                bound[pp[still], kk[still]] = self._fine_clearance(pp[still], kk[still], rot, trans, point_need)
-        return np.minimum(bound.min(axis=1), self.cap)
+    def clearance(self, poses: np.ndarray, need: float, stop_below: float = -math.inf) -> np.ndarray:
+        """Per pose the clearance lower bound. With ``stop_below``, a pose is given up at the first sphere whose
+        bound is below it: its value is then some value below ``stop_below`` (enough for a validity test at
+        ``stop_below``), not its clearance."""
+        from contact_planner.core.kernels import clearances
 
-    def _fine_clearance(self, pp, kk, rot, trans, need) -> np.ndarray:
-        """Clearance (exact below ``need``) of sphere ``kk[i]`` at pose ``pp[i]``, per pair, via its fine spheres."""
-        obj = self.object
-        fine, starts = _expand(obj.children, kk)
-        pose_idx = np.repeat(pp, np.diff(np.append(starts, len(fine))))
-        world = np.einsum("nij,nj->ni", rot[pose_idx], obj.fine_centers[fine]) + trans[pose_idx]
-        radii = self._fine_radii[fine]
-        ub = need + radii
-        d, _ = self.scene.tree.query(world, k=1, distance_upper_bound=float(ub.max()))
-        exact = np.where(d >= ub, need, d - radii)
-        still = exact < need
-        if self.exact and still.any():
-            exact[still] = self._point_clearance(pose_idx[still], fine[still], rot, trans, need)
-        return np.minimum.reduceat(exact, starts)
-
-    def _point_clearance(self, pp, ff, rot, trans, need) -> np.ndarray:
-        """Exact clearance (capped at ``need``) of the points of fine sphere ``ff[i]`` at pose ``pp[i]``, per pair."""
-        obj = self.object
-        positions, starts = _expand(obj.fine_offsets, ff)
-        point_idx = obj.order[positions]
-        pose_idx = np.repeat(pp, np.diff(np.append(starts, len(positions))))
-        world = np.einsum("nij,nj->ni", rot[pose_idx], obj.points[point_idx]) + trans[pose_idx]
-        ub = need + self.inflation_m
-        d, _ = self.scene.tree.query(world, k=1, distance_upper_bound=ub)
-        per_point = np.where(d >= ub, need, d - self.inflation_m)  # not (ub − inflation): rounding would dip below
-        return np.minimum.reduceat(per_point, starts)
+        poses = np.ascontiguousarray(as_poses(poses))
+        self.checks += len(poses)
+        if self.empty:
+            return np.full(len(poses), self.cap)
+        return clearances(poses, float(need), float(stop_below), *self.arrays)
 
     def is_valid(self, poses: np.ndarray, threshold: float) -> np.ndarray:
         """Clearance ≥ ``threshold`` per pose."""
-        return self.clearance(poses, threshold) >= threshold
+        return self.clearance(poses, threshold, stop_below=threshold) >= threshold
+
+    def motion_valid(self, a: np.ndarray, b: np.ndarray, radius_m: float, threshold: float, first_step_m: float,
+                     max_first_split: int) -> bool:
+        """Conservative advancement along ``a → b`` (:func:`~.kernels.motion_valid`)."""
+        from contact_planner.core.kernels import motion_valid
+
+        if self.empty:
+            self.checks += 2
+            return True
+        self._counter[0] = 0
+        ok = motion_valid(a, b, radius_m, threshold, first_step_m, max_first_split, self._counter, *self.arrays)
+        self.checks += int(self._counter[0])
+        return bool(ok)
+
+    def path_first_invalid(self, poses: np.ndarray, radius_m: float, threshold: float, first_step_m: float,
+                           max_first_split: int) -> int:
+        """Index of the first invalid pose or motion of ``poses (P, 7)``, or -1
+        (:func:`~.kernels.path_first_invalid`)."""
+        from contact_planner.core.kernels import path_first_invalid
+
+        poses = np.ascontiguousarray(as_poses(poses))
+        if self.empty:
+            self.checks += len(poses)
+            return -1
+        self._counter[0] = 0
+        bad = path_first_invalid(poses, radius_m, threshold, first_step_m, max_first_split, self._counter,
+                                 *self.arrays)
+        self.checks += int(self._counter[0])
+        return int(bad)
 
 
 class FclCollisionChecker:

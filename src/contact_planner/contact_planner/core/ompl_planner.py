@@ -141,9 +141,10 @@ class GeodesicSetup:
     def __init__(self, bounds_lo, bounds_hi, validator, start: np.ndarray, goal: np.ndarray, radius_m: float,
                  range_m: float = 0.0) -> None:
         ob, _og, _ = ompl_modules()
-        from contact_planner.core.geometry import interpolate, rotation_angle
+        from contact_planner.core.geometry import rotation_angle
+        from contact_planner.core.kernels import pose_on_geodesic
 
-        self._interp = interpolate
+        self._pose_on_geodesic = pose_on_geodesic
         self.start, self.goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
         theta = float(rotation_angle(self.start[3:], self.goal[3:]))
         self.span = max(radius_m * theta, 1e-9)
@@ -176,9 +177,7 @@ class GeodesicSetup:
         self._keep = [bounds]
 
     def to_pose(self, state) -> np.ndarray:
-        pose = self._interp(self.start, self.goal, np.array([min(max(state[3] / self.span, 0.0), 1.0)]))[0]
-        pose[:3] = (state[0], state[1], state[2])
-        return pose
+        return self._pose_on_geodesic(self.start, self.goal, state[3] / self.span, state[0], state[1], state[2])
 
     def solve(self, time_s: float) -> tuple[np.ndarray | None, float]:
         ob, og, _ = ompl_modules()

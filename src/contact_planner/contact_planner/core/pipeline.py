@@ -4,8 +4,8 @@ the manipulated object → a dense, collision-free, smoothed, time-parameterised
 Order of work for one request (all under one time budget):
 
 1. :func:`~.validation.validate` — malformed input → ``INVALID_INPUT``;
-2. representations — :class:`~.collision.ObjectModel` (sphere set) and :class:`~.collision.SceneModel` (distance
-   grid + k-d tree), the checker and the motion validator at a resolution tied to the object's size;
+2. representations — :class:`~.collision.ObjectModel` (sphere set) and :class:`~.collision.SceneModel` (cell grid
+   with a summed-area table), the checker and the motion validator at a resolution tied to the object's size;
 3. the start must be valid (``START_IN_COLLISION`` otherwise); each waypoint is repaired when infeasible
    (:func:`~.repair.repair_waypoint`; ``WAYPOINT_UNREACHABLE`` when nothing valid is near);
 4. one problem per consecutive pair: the straight motion when it is valid, else OMPL RRT-Connect — first with
@@ -44,11 +44,12 @@ class PlannerConfig:
     motion_resolution_fraction: float = 0.01  # validator resolution = this × the object's bounding diagonal…
     min_motion_resolution_m: float = 0.0005  # …clamped to [min, max]
     max_motion_resolution_m: float = 0.004
-    clearance_cap_m: float = 0.1  # scene points farther than this beyond the reachable region are dropped
+    clearance_cap_m: float = 0.03  # scene points farther than this beyond the reachable region are dropped (the
+    #                                checker never looks farther than 2 cm beyond a sphere)
     max_object_points: int = 4096  # larger object clouds are voxel-downsampled (conservatively)
     max_scene_points: int = 300_000  # larger scenes (after cropping) are voxel-downsampled (conservatively)
-    max_grid_cells: int = 32_768  # size of the broad-phase distance grid
-    collision_backend: str = "grid"  # "grid" (distance grid + k-d tree) or "fcl" (python-fcl spheres vs BVH)
+    max_scene_cells: int = 262_144  # size of the scene's cell grid (rebuilt per request)
+    collision_backend: str = "grid"  # "grid" (sphere tree vs cell grid, compiled) or "fcl" (python-fcl spheres vs BVH)
     seed: int = 1
     default_planning_time_s: float = 2.0
     default_translation_step_m: float = 0.01
@@ -108,7 +109,10 @@ class ObjectTrajectoryPlanner:
     """``plan(problem) -> PlanResult``; raises :class:`ContactError` with the response's code on failure."""
 
     def __init__(self, config: PlannerConfig | None = None) -> None:
+        from contact_planner.core.kernels import warm_up
+
         self.config = config or PlannerConfig()
+        warm_up()  # compiled checker: compile or load now, not inside the first request's budget
 
     # ------------------------------------------------------------------ parts, reusable by benches and tests
 
@@ -125,7 +129,7 @@ class ObjectTrajectoryPlanner:
         reach = obj.radius_m + c.margin_m + resolution
         scene = SceneModel.from_points(
             problem.scene_points, problem.bounds_lo, problem.bounds_hi, reach, c.clearance_cap_m,
-            max_points=c.max_scene_points, max_grid_cells=c.max_grid_cells,
+            max_points=c.max_scene_points, max_cells=c.max_scene_cells,
         )
         if c.collision_backend == "fcl":
             checker = FclCollisionChecker(obj, scene, c.margin_m, extra_m=0.5 * resolution)

@@ -35,7 +35,8 @@ INTERFACE = NodeInterface(
         Param("margin_m", 0.005, "every object point stays at least this far from every obstacle point [m]"),
         Param("default_planning_time_s", 2.0, "budget [s] when a request's planning_time is 0"),
         Param("seed", 1, "seed of OMPL's and the repair's random numbers: equal requests give equal answers"),
-        Param("collision_backend", "grid", "grid (distance grid + k-d tree, exact near obstacles) or fcl"),
+        Param("collision_backend", "grid", "grid (sphere tree vs scene cell grid, compiled, exact near obstacles) "
+              "or fcl"),
         Param("n_spheres", 64, "size of the sphere set fitted to the object cloud"),
         Param("motion_resolution_fraction", 0.01, "motion-validation resolution as a fraction of the object size"),
         Param("max_scene_points", 300_000, "larger obstacle clouds (after cropping) are voxel-downsampled"),
