@@ -202,7 +202,7 @@ class SceneModel:
         reach_m: float,
         clearance_cap_m: float,
         max_points: int = 300_000,
-        max_cells: int = 262_144,
+        max_cells: int = 65_536,
         min_cell_m: float = 0.008,
     ) -> SceneModel:
         """Build from raw finite points ``(M, 3)``.

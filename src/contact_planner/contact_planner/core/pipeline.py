@@ -48,7 +48,7 @@ class PlannerConfig:
     #                                checker never looks farther than 2 cm beyond a sphere)
     max_object_points: int = 4096  # larger object clouds are voxel-downsampled (conservatively)
     max_scene_points: int = 300_000  # larger scenes (after cropping) are voxel-downsampled (conservatively)
-    max_scene_cells: int = 262_144  # size of the scene's cell grid (rebuilt per request)
+    max_scene_cells: int = 65_536  # size of the scene's cell grid (rebuilt per request)
     collision_backend: str = "grid"  # "grid" (sphere tree vs cell grid, compiled) or "fcl" (python-fcl spheres vs BVH)
     seed: int = 1
     default_planning_time_s: float = 2.0
