@@ -8,7 +8,8 @@ thread count (1, 2; ``torch.set_num_threads``), the median over ``--repeats`` of
   latent samples in one batch (untrained weights: latency does not depend on them; batch norm folded as in
   the predictor);
 - ``query``: ``ContactPredictor.predict`` end to end for K = 1 and 10 (validation, resampling, the network
-  with the hand feature cached per hand name, NMS and the friction-cone program per sample).
+  with the hand feature cached per hand name, and per sample the wrench-aware contact selection — NMS
+  candidates, greedy non-negative least squares — and the friction-cone program).
 
 Targets on the 2-core development machine: compact ≤ 25 ms per query on 1 thread, paper ≤ 150 ms on 2.
 
@@ -18,10 +19,18 @@ Quality (``--quality``): ``--objects`` meshes of pybullet_data's ``random_urdfs`
 random direction plus a rotation of up to 0.3 rad about a random axis through the centroid), with the unseen
 Allegro hand. A query succeeds when the contacts of the best of K = 10 proposals realise the wrench implied by
 the motion with a friction-cone residual ‖G f − w‖ / ‖w‖ ≤ ``--threshold`` (default 0.05, i.e. 5 %; μ = 0.5,
-normal forces ≤ 10 × the wrench size). The geometric baseline (``contact_net.core.baseline``: the pusher where
-the surface moves into itself and its antipodal point) is scored on the same queries with the same program,
-with one antipodal pair (2 contacts, the issue's baseline) and with two pairs (4 contacts, as many as the
-network may use).
+normal forces ≤ 10 × the wrench size). Scored on the same queries (same resampling, same latent samples), all
+with up to 4 contacts and the same program:
+
+- ``network``: the predictor as shipped (``selection="wrench"``): per proposal, the greedy wrench-aware choice
+  among ``NMSConfig.candidates`` (24) points spread over the hottest decile of its heatmap
+  (``contact_net.core.predictor.select_candidates`` and ``greedy_contacts``);
+- ``network_nms``: the network's 4 hottest NMS peaks (``selection="nms"``, the original's selection);
+- ``random_candidates``: the greedy choice among as many uniformly random points of the same region
+  (``selection="random"``; the heatmap only orders them): what the heatmap contributes to the choice;
+- the geometric baseline (``contact_net.core.baseline``: the pusher where the surface moves into itself and
+  its antipodal point) with one antipodal pair (2 contacts, the issue's baseline) and with two pairs (4
+  contacts, as many as the network may use).
 
     python bench/contact_net.py [--repeats 20] [--configs compact,paper] [--threads 1,2]
     python bench/contact_net.py --quality [--checkpoint CKPT] [--objects 50] [--motions 2] [--threshold 0.05]
@@ -162,6 +171,12 @@ def evaluation_clouds(count: int, seed: int) -> list[tuple[str, np.ndarray, np.n
     return out
 
 
+# (label, result key) of each contact source in the quality table, the main figure first
+SOURCES = (("network, wrench-aware selection", "network"), ("network, NMS only", "network_nms"),
+           ("random candidates, same selection", "random_candidates"),
+           ("baseline, 1 antipodal pair", "baseline_pair"), ("baseline, 2 antipodal pairs", "baseline_two_pairs"))
+
+
 def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: float, seed: int,
             samples: int) -> dict:
     from contact_net.core.baseline import baseline_residual
@@ -169,6 +184,9 @@ def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: f
     from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
 
     predictor = ContactPredictor(checkpoint, hand_cloud=hand_cloud_lookup())
+    variants = {"network": predictor, **{
+        key: ContactPredictor(checkpoint, hand_cloud=predictor.hand_cloud, forces=predictor.forces, selection=sel)
+        for key, sel in (("network_nms", "nms"), ("random_candidates", "random"))}}
     print(f"checkpoint {predictor.checkpoint_path} ({predictor.cfg.name}); hand allegro_hand (unseen)")
     t0 = time.perf_counter()
     clouds = evaluation_clouds(n_objects, seed)
@@ -179,30 +197,32 @@ def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: f
         for _ in range(n_motions):
             q = ContactQuery(pts, nrm, "allegro_hand", motion=random_motion(pts, rng),
                              physics=physics_vector(friction=0.5))
-            pred = predictor.predict(q, num_samples=samples, max_contacts=4, seed=int(rng.integers(2**31)))
-            base2, _ = baseline_residual(q, max_contacts=2, program=predictor.forces)
-            base4, _ = baseline_residual(q, max_contacts=4, program=predictor.forces)
-            rows.append({"object": name, "network": pred.best.wrench_residual, "contacts": len(
-                pred.best.contact_indices), "baseline2": base2, "baseline4": base4,
-                "time_ms": 1e3 * pred.inference_time_s})
-    def rate(key: str) -> float:
-        return float(np.mean([r[key] <= threshold for r in rows])) if rows else float("nan")
+            query_seed = int(rng.integers(2**31))
+            row: dict = {"object": name}
+            for key, variant in variants.items():
+                pred = variant.predict(q, num_samples=samples, max_contacts=4, seed=query_seed)
+                row[key] = (pred.best.wrench_residual, len(pred.best.contact_indices))
+                row[f"{key}_ms"] = 1e3 * pred.inference_time_s
+            for key, contacts in (("baseline_pair", 2), ("baseline_two_pairs", 4)):
+                residual, idx = baseline_residual(q, max_contacts=contacts, program=predictor.forces)
+                row[key] = (residual, len(idx))
+            rows.append(row)
 
-    summary = {
-        "queries": len(rows), "objects": len(clouds), "threshold": threshold, "samples": samples,
-        "network_success": rate("network"), "baseline_pair_success": rate("baseline2"),
-        "baseline_two_pairs_success": rate("baseline4"),
-        "network_median_residual": float(np.median([r["network"] for r in rows])),
-        "baseline_pair_median_residual": float(np.median([r["baseline2"] for r in rows])),
-        "baseline_two_pairs_median_residual": float(np.median([r["baseline4"] for r in rows])),
-        "median_query_ms": float(np.median([r["time_ms"] for r in rows])),
-    }
-    print(f"\n{'':28s} success (residual <= {threshold:g})   median residual")
-    for label, key, res in (("network (best of K)", "network_success", "network_median_residual"),
-                            ("baseline, 1 antipodal pair", "baseline_pair_success", "baseline_pair_median_residual"),
-                            ("baseline, 2 antipodal pairs", "baseline_two_pairs_success",
-                             "baseline_two_pairs_median_residual")):
-        print(f"{label:28s} {100 * summary[key]:6.1f} %                      {summary[res]:.4f}")
+    summary: dict = {"queries": len(rows), "objects": len(clouds), "threshold": threshold, "samples": samples,
+                     "candidates": predictor.nms.candidates}
+    for _, key in SOURCES:
+        residuals = np.array([r[key][0] for r in rows])
+        summary[f"{key}_success"] = float(np.mean(residuals <= threshold)) if rows else float("nan")
+        summary[f"{key}_median_residual"] = float(np.median(residuals)) if rows else float("nan")
+        summary[f"{key}_mean_contacts"] = float(np.mean([r[key][1] for r in rows])) if rows else float("nan")
+    summary["median_query_ms"] = float(np.median([r["network_ms"] for r in rows]))
+    summary["network_nms_median_query_ms"] = float(np.median([r["network_nms_ms"] for r in rows]))
+    print(f"\n{'':34s} success (residual <= {threshold:g})   median residual   mean contacts")
+    for label, key in SOURCES:
+        print(f"{label:34s} {100 * summary[key + '_success']:6.1f} %                      "
+              f"{summary[key + '_median_residual']:.4f}            {summary[key + '_mean_contacts']:.2f}")
+    print(f"median query time {summary['median_query_ms']:.0f} ms (NMS only "
+          f"{summary['network_nms_median_query_ms']:.0f} ms), K = {samples}")
     return summary
 
 
@@ -211,21 +231,24 @@ def write_card_block(card: Path, result: dict, argv: list[str]) -> None:
     from contact_net.train import QUALITY_BEGIN, QUALITY_END
 
     t = result["threshold"]
+    rows = [f"| {label} | {100 * result[key + '_success']:.1f} % | {result[key + '_median_residual']:.4f} | "
+            f"{result[key + '_mean_contacts']:.2f} |" for label, key in SOURCES]
     block = "\n".join([
         QUALITY_BEGIN,
         f"`python bench/contact_net.py {' '.join(argv)}`: {result['queries']} rigid queries ({result['objects']} "
         f"random_urdfs objects x random rigid motions), Allegro hand, best of K = {result['samples']} proposals; "
-        f"success = friction-cone residual |G f - w| / |w| <= {t:g} (mu 0.5).",
+        f"success = friction-cone residual |G f - w| / |w| <= {t:g} (mu 0.5). Wrench-aware selection: greedy "
+        f"choice of up to 4 contacts among {result['candidates']} points spread over the hottest decile of the "
+        f"heatmap, by their friction pyramids' "
+        f"least-squares residual; random candidates: the same choice among {result['candidates']} random points "
+        "of the region (the heatmap only orders them).",
         "",
-        "| contacts from | success | median residual |",
-        "|---|---|---|",
-        f"| network | {100 * result['network_success']:.1f} % | {result['network_median_residual']:.4f} |",
-        f"| geometric baseline, 1 antipodal pair | {100 * result['baseline_pair_success']:.1f} % | "
-        f"{result['baseline_pair_median_residual']:.4f} |",
-        f"| geometric baseline, 2 antipodal pairs | {100 * result['baseline_two_pairs_success']:.1f} % | "
-        f"{result['baseline_two_pairs_median_residual']:.4f} |",
+        "| contacts from | success | median residual | mean contacts |",
+        "|---|---|---|---|",
+        *rows,
         "",
-        f"Median query time {result['median_query_ms']:.0f} ms (2 threads, K = {result['samples']}).",
+        f"Median query time {result['median_query_ms']:.0f} ms (NMS only {result['network_nms_median_query_ms']:.0f} "
+        f"ms; 2 threads, K = {result['samples']}).",
         QUALITY_END,
     ])
     text = card.read_text() if card.exists() else ""

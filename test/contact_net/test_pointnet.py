@@ -44,6 +44,31 @@ def test_fps_is_deterministic_and_matches_the_definition():
         farthest_point_sample(xyz, 10_000)
 
 
+def test_compiled_three_nearest_matches_the_distance_matrix():
+    """The CPU's running top three finds the neighbours that sorting the full distance matrix finds."""
+    from contact_net.core.kernels import three_nearest
+    from contact_net.core.pointnet import square_distance
+
+    rng = np.random.default_rng(4)
+    xyz = rng.normal(size=(2, 700, 3)).astype(np.float32)
+    known = rng.normal(size=(2, 90, 3)).astype(np.float32)
+    idx, d2 = three_nearest(xyz, known)
+    ref_d2, ref_idx = square_distance(torch.from_numpy(xyz), torch.from_numpy(known)).topk(3, dim=-1, largest=False)
+    assert np.array_equal(idx, ref_idx.numpy())
+    assert np.allclose(d2, ref_d2.numpy(), atol=1e-5)
+    assert np.all(np.diff(d2, axis=-1) >= 0)  # nearest first
+
+
+def test_compiled_fps_gives_the_torch_loops_samples():
+    """The CPU kernel and the device loop must agree exactly (a checkpoint trained on one runs on the other)."""
+    from contact_net.core.pointnet import _fps_torch
+
+    rng = np.random.default_rng(3)
+    for shape, m in (((3, 2048, 3), 512), ((2, 512, 3), 128)):
+        xyz = torch.from_numpy(rng.normal(size=shape).astype(np.float32))
+        assert torch.equal(farthest_point_sample(xyz, m), _fps_torch(xyz, m))
+
+
 def test_ball_query_keeps_the_first_neighbours_in_index_order():
     xyz = cloud(n=400)
     centres = gather(xyz, farthest_point_sample(xyz, 32))

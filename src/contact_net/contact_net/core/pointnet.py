@@ -43,14 +43,22 @@ def square_distance(a: Tensor, b: Tensor) -> Tensor:
 def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     """Indices ``(B, npoint)`` of farthest-point samples of ``xyz (B, N, 3)``, starting at point 0.
 
-    On the CPU the loop runs in numpy on preallocated buffers (about 7 µs per sample for 2048 points, four
-    times faster than the same loop in torch); on other devices it runs in torch on the device.
+    On the CPU the loop is compiled (:func:`~contact_net.core.kernels.farthest_point_indices`, about 1.4 ms for 512
+    of 2048 points); on other devices it runs in torch on the device (:func:`_fps_torch`, the same samples).
     """
-    b, n, _ = xyz.shape
+    n = xyz.shape[1]
     if npoint > n:
         raise ValueError(f"farthest_point_sample: {npoint} samples from {n} points")
     if xyz.device.type == "cpu":
-        return torch.from_numpy(_fps_numpy(xyz.detach().float().numpy(), npoint))
+        from contact_net.core.kernels import farthest_point_indices
+
+        pts = np.ascontiguousarray(xyz.detach().float().numpy())
+        return torch.from_numpy(farthest_point_indices(pts, npoint))
+    return _fps_torch(xyz, npoint)
+
+
+def _fps_torch(xyz: Tensor, npoint: int) -> Tensor:
+    b, n, _ = xyz.shape
     idx = torch.zeros(b, npoint, dtype=torch.long, device=xyz.device)
     dist = torch.full((b, n), float("inf"), device=xyz.device)
     far = torch.zeros(b, dtype=torch.long, device=xyz.device)
@@ -60,26 +68,6 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
         centre = xyz[rows, far].unsqueeze(1)
         dist = torch.minimum(dist, ((xyz - centre) ** 2).sum(-1))
         far = dist.argmax(-1)
-    return idx
-
-
-def _fps_numpy(xyz: np.ndarray, npoint: int) -> np.ndarray:
-    b, n, _ = xyz.shape
-    pts = np.ascontiguousarray(xyz.transpose(2, 0, 1), dtype=np.float32)  # (3, B, N): one row per axis
-    dist = np.full((b, n), np.inf, dtype=np.float32)
-    buf = np.empty((3, b, n), dtype=np.float32)
-    d = np.empty((b, n), dtype=np.float32)
-    idx = np.empty((b, npoint), dtype=np.int64)
-    rows = np.arange(b)
-    far = np.zeros(b, dtype=np.int64)
-    for i in range(npoint):
-        idx[:, i] = far
-        np.subtract(pts, pts[:, rows, far][:, :, None], out=buf)
-        np.multiply(buf, buf, out=buf)
-        np.add(buf[0], buf[1], out=d)
-        np.add(d, buf[2], out=d)
-        np.minimum(dist, d, out=dist)
-        far = dist.argmax(axis=1)
     return idx
 
 
@@ -114,7 +102,14 @@ def three_nn_interpolate(xyz: Tensor, known_xyz: Tensor, known: Tensor) -> Tenso
     if m == 1:
         return known.expand(-1, xyz.shape[1], -1)
     k = min(3, m)
-    d2, idx = square_distance(xyz, known_xyz).topk(k, dim=-1, largest=False)
+    if xyz.device.type == "cpu" and k == 3:  # the geometry carries no gradient: compiled, on plain arrays
+        from contact_net.core.kernels import three_nearest
+
+        idx_np, d2_np = three_nearest(np.ascontiguousarray(xyz.detach().float().numpy()),
+                                      np.ascontiguousarray(known_xyz.detach().float().numpy()))
+        idx, d2 = torch.from_numpy(idx_np), torch.from_numpy(d2_np)
+    else:
+        d2, idx = square_distance(xyz, known_xyz).topk(k, dim=-1, largest=False)
     w = 1.0 / (d2 + 1e-8)
     w = w / w.sum(-1, keepdim=True)
     return (gather(known, idx) * w.unsqueeze(-1)).sum(-2)

@@ -8,12 +8,20 @@ the forces at those contacts:
 1. validation (bad input raises :class:`~contact_common.errors.ContactError` with a code);
 2. resampling to the network's 2048 points (seeded), keeping the index map back to the input;
 3. the network: the object/hand encoders once, the decoders for K standard-normal latent samples in one batch;
-4. contact selection by non-maximum suppression over each heatmap (:func:`select_contacts`, REFERENCE.md §3.1,
-   radius halving until enough peaks), inside the region mask;
+4. contact selection inside the region mask. Rigid (and articulated) objects, ``selection="wrench"`` (the
+   default): ``NMSConfig.candidates`` points spread over the hottest decile of each heatmap
+   (:func:`select_candidates`, farthest-point sampling), among which :func:`greedy_contacts` picks the few
+   whose linearised friction pyramids realise the step-5 wrench best (forward selection by the non-negative
+   least-squares residual, :func:`pyramid_residual`); ``selection="nms"``: the ``max_contacts`` hottest
+   peaks of a non-maximum suppression (:func:`select_contacts`, REFERENCE.md §3.1, radius halving until
+   enough peaks), as the original; ``selection="random"`` (an
+   ablation for ``bench/contact_net.py``): the same greedy selection over as many uniformly random points
+   of the region (the heatmap only orders them). Deformables: the NMS peaks, whatever ``selection`` says;
 5. rigid (and articulated) objects: the wrench implied by the motion (:func:`~contact_net.core.example.
    wrench_from_motion`, about the hull centroid) distributed over the contacts by a friction-cone convex
-   program (:class:`FrictionConeProgram`), whose residual says how well the contacts can realise it;
-   deformables: the force map's vector at each contact, scaled by the local target displacement.
+   program (:class:`FrictionConeProgram`), whose residual says how well the contacts can realise it (and
+   ranks the proposals); deformables: the force map's vector at each contact, scaled by the local target
+   displacement.
 
 Frames and units: everything the caller gives and gets back is in the caller's frame, in metres and newtons.
 """
@@ -34,6 +42,7 @@ from contact_net.core.example import MASS, OBJECT_TYPES, PHYSICS_SLOTS, wrench_f
 MIN_POINTS = 16
 RIGID_TYPES = ("rigid", "articulated")
 DEFAULT_FRICTION = 0.5  # REFERENCE.md §2.5: the original's inference default for rigid objects
+SELECTIONS = ("wrench", "nms", "random")  # rigid contact selection (module docstring, step 4)
 
 # ---------------------------------------------------------------------------------------------------------------
 # contact selection
@@ -42,7 +51,8 @@ DEFAULT_FRICTION = 0.5  # REFERENCE.md §2.5: the original's inference default f
 
 @dataclass(frozen=True)
 class NMSConfig:
-    """Non-maximum suppression over a heatmap (REFERENCE.md §3.1); ``radius`` in normalised object units."""
+    """Non-maximum suppression over a heatmap (REFERENCE.md §3.1) and the wrench-aware selection among its peaks
+    (:func:`greedy_contacts`); ``radius`` in normalised object units."""
 
     radius: float = 0.2  # × the object's half-size L → metres
     percentile: float = 90.0  # candidates: points above this percentile of the min-max normalised heat
@@ -51,6 +61,8 @@ class NMSConfig:
     min_mean: float = 0.05  # mean normalised heat of its neighbourhood
     target_contacts: int = 3  # halve the radius until this many peaks (capped by max_contacts) ...
     max_halvings: int = 3  # ... at most this many times
+    candidates: int = 24  # wrench-aware selection: choose among this many points spread over the hottest decile
+    selection_tolerance: float = 0.01  # ... and stop adding contacts once the pyramid residual is at most this
 
 
 def select_contacts(points: np.ndarray, heat: np.ndarray, radius_m: float, max_contacts: int,
@@ -76,7 +88,9 @@ def select_contacts(points: np.ndarray, heat: np.ndarray, radius_m: float, max_c
     keep = h >= np.percentile(h, cfg.percentile)
     cand, hc = cand_all[keep], h[keep]
     p = np.asarray(points, dtype=np.float64)[cand]
-    d2 = ((p[:, None, :] - p[None, :, :]) ** 2).sum(-1)  # candidates are ~10 % of the points
+    # Squared distances between the candidates (~10 % of the points), one coordinate at a time: the same sums
+    # as reducing an (n, n, 3) array over its last axis, in a tenth of the time.
+    d2 = sum((p[:, None, c] - p[None, :, c]) ** 2 for c in range(3))
     # A peak has no hotter candidate within the radius (on a plateau the lowest index counts as hotter, so a
     # plateau gives one peak): the squared distance to the nearest hotter candidate decides it for every radius.
     order = np.arange(len(cand))
@@ -100,6 +114,37 @@ def select_contacts(points: np.ndarray, heat: np.ndarray, radius_m: float, max_c
         return cand_all[int(np.argmax(h))][None].astype(np.int64)
     best = best[np.argsort(-hc[best], kind="stable")]
     return cand[best[:max_contacts]].astype(np.int64)
+
+
+def select_candidates(points: np.ndarray, heat: np.ndarray, cfg: NMSConfig = NMSConfig(),
+                      allowed: np.ndarray | None = None, max_contacts: int = 1) -> np.ndarray:
+    """Indices of up to ``max(cfg.candidates, max_contacts)`` points spread over the hot part of a heatmap,
+    hottest first: farthest-point sampling, from the hottest allowed point, over the allowed points whose
+    min-max normalised heat is at or above its ``cfg.percentile``-th percentile (the NMS's candidate set).
+
+    Spread matters more than peakedness here: the wrench-aware selection needs contacts that can push in
+    different directions, and the NMS's peak rules drop exactly those (the far edges of a hot blob).
+    """
+    heat = np.asarray(heat, dtype=np.float64)
+    ok = np.isfinite(heat) if allowed is None else (np.asarray(allowed, bool) & np.isfinite(heat))
+    cand = np.flatnonzero(ok)
+    if len(cand) == 0:
+        return np.zeros(0, np.int64)
+    h = heat[cand]
+    cand = cand[h >= np.percentile(h, cfg.percentile)]
+    m = min(max(cfg.candidates, max_contacts), len(cand))
+    p = np.asarray(points, dtype=np.float64)[cand]
+    first = int(np.argmax(heat[cand]))
+    picked = [first]
+    d2 = ((p - p[first]) ** 2).sum(axis=1)
+    for _ in range(m - 1):
+        nxt = int(np.argmax(d2))
+        if d2[nxt] <= 0.0:
+            break  # only duplicates are left
+        picked.append(nxt)
+        d2 = np.minimum(d2, ((p - p[nxt]) ** 2).sum(axis=1))
+    out = cand[np.asarray(picked, np.int64)]
+    return out[np.argsort(-heat[out], kind="stable")].astype(np.int64)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -134,6 +179,113 @@ def grasp_matrix(positions: np.ndarray, frames: np.ndarray) -> np.ndarray:
         g[:3, 3 * i:3 * i + 3] = frames[i]
         g[3:, 3 * i:3 * i + 3] = skew @ frames[i]
     return g
+
+
+def _unit_wrench(wrench: np.ndarray, length_scale: float) -> tuple[np.ndarray, float]:
+    """``[F, τ / L]`` scaled to norm 1 (unchanged when zero), and its norm before scaling."""
+    w = np.asarray(wrench, dtype=np.float64).copy()
+    w[3:] /= length_scale
+    norm = float(np.linalg.norm(w))
+    return (w / norm if norm >= 1e-12 else w), norm
+
+
+def pyramid_generators(positions: np.ndarray, inward_normals: np.ndarray, friction: float, length_scale: float,
+                       facets: int = 8) -> np.ndarray:
+    """(k, 6, facets): the wrench ``[F; τ / L]`` of each edge of each contact's linearised friction pyramid.
+
+    The pyramid is :class:`FrictionConeProgram`'s: ``cos θ_j fx + sin θ_j fy ≤ μ cos(π / facets) fz`` with
+    ``θ_j = 2πj / facets``, whose edges lie at the angles ``θ_j + π / facets`` with tangential magnitude ``μ``
+    per unit normal force, so the contact forces it allows are exactly the non-negative combinations of these
+    edges. ``positions (k, 3)`` metres relative to the point the torque is taken about, ``inward_normals (k, 3)``
+    in the same frame, ``length_scale`` L metres (torques and positions are divided by it).
+    """
+    phi = (np.arange(facets) + 0.5) * 2.0 * np.pi / facets
+    mu = max(0.0, float(friction))
+    edges = np.stack([mu * np.cos(phi), mu * np.sin(phi), np.ones(facets)], axis=1)  # (facets, 3), local
+    frames = contact_frames(np.asarray(inward_normals, dtype=np.float64))
+    force = np.einsum("kij,fj->kfi", frames, edges)  # (k, facets, 3), world
+    torque = np.cross(np.asarray(positions, dtype=np.float64)[:, None, :] / length_scale, force)
+    return np.concatenate([force, torque], axis=2).transpose(0, 2, 1)
+
+
+def _stacked(generators: np.ndarray) -> np.ndarray:
+    """(k, 6, F) generators → the (6, k F) matrix whose non-negative combinations are the contacts' wrenches."""
+    return generators.transpose(1, 0, 2).reshape(6, -1)
+
+
+def pyramid_residual(positions: np.ndarray, inward_normals: np.ndarray, wrench: np.ndarray, friction: float,
+                     length_scale: float, facets: int = 8) -> float:
+    """min ‖G f − w‖ / ‖w‖ over forces in the contacts' friction pyramids, without a bound on the normal force.
+
+    A fast screen for :class:`FrictionConeProgram` (same pyramid, same non-dimensionalisation, arguments as its
+    :meth:`~FrictionConeProgram.solve`; about 10-30 µs): non-negative least squares over the pyramids' edge
+    generators (:func:`pyramid_generators`). It ignores the program's bounds on the normal force, so with the
+    default ``f_min = 0`` it is at most the program's residual, and equal to it where ``f_max`` does not bind.
+    1 without contacts, 0 for a zero wrench.
+    """
+    from scipy.optimize import nnls
+
+    w, norm = _unit_wrench(wrench, length_scale)
+    if norm < 1e-12:
+        return 0.0
+    if len(positions) == 0:
+        return 1.0
+    gens = pyramid_generators(positions, inward_normals, friction, length_scale, facets)
+    return float(nnls(_stacked(gens), w)[1])
+
+
+def pyramid_solution(generators: np.ndarray, unit_wrench: np.ndarray,
+                     program: FrictionConeProgram) -> ForceSolution | None:
+    """The non-negative least-squares forces of ``generators (k, 6, F)`` (:func:`pyramid_generators`) for
+    ``unit_wrench``, as the :class:`ForceSolution` ``program`` would give, or None when they break its
+    normal-force bounds (then the program must be solved). Each edge carries unit normal force, so a contact's
+    normal force is the sum of its edge weights."""
+    from scipy.optimize import nnls
+
+    k, _, facets = generators.shape
+    if k == 0:
+        return None
+    weights, residual = nnls(_stacked(generators), unit_wrench)
+    weights = weights.reshape(k, facets)
+    normal = weights.sum(axis=1)
+    if (normal > program.f_max).any() or (normal < program.f_min).any():
+        return None
+    forces = np.einsum("kif,kf->ki", generators[:, :3, :], weights)
+    return ForceSolution(forces, min(float(residual), 1.0), "nnls")
+
+
+def greedy_contacts(generators: np.ndarray, unit_wrench: np.ndarray, max_contacts: int,
+                    tolerance: float) -> tuple[np.ndarray, float]:
+    """Forward selection of contacts realising ``unit_wrench``: (chosen indices, ascending; their pyramid residual).
+
+    ``generators (M, 6, F)``: the candidates' :func:`pyramid_generators`, in priority order (hottest first);
+    ``unit_wrench (6,)`` the target ``[F, τ / L]`` of norm 1. The first contact is the best single one; each
+    next one is the candidate that lowers the non-negative least-squares residual most, up to ``max_contacts``,
+    stopping as soon as the residual is at most ``tolerance`` (fewer contacts are better) or no candidate lowers
+    it. Residuals at or below ``tolerance`` count as equal, and equal residuals go to the earlier candidate.
+    Empty only without candidates.
+    """
+    from scipy.optimize import nnls
+
+    m = len(generators)
+    chosen: list[int] = []
+    residual = math.inf  # the first contact is taken even when it cannot help at all
+    while len(chosen) < min(max_contacts, m) and residual > tolerance:
+        base = _stacked(generators[chosen])
+        best, best_residual = -1, residual
+        for i in range(m):
+            if i in chosen:
+                continue
+            r = float(nnls(np.concatenate([base, generators[i]], axis=1), unit_wrench)[1])
+            if max(r, tolerance) < max(best_residual, tolerance) - 1e-12:  # 1e-12: rounding is no improvement
+                best, best_residual = i, r
+                if r <= tolerance:
+                    break  # no later (cooler) candidate can beat it: at the tolerance, the earlier one wins
+        if best < 0:
+            break
+        chosen.append(best)
+        residual = best_residual
+    return np.sort(np.array(chosen, np.int64)), (residual if chosen else 1.0)
 
 
 class FrictionConeProgram:
@@ -183,12 +335,9 @@ class FrictionConeProgram:
         import cvxpy as cp
 
         k = len(positions)
-        w = np.asarray(wrench, dtype=np.float64).copy()
-        w[3:] /= length_scale
-        norm = float(np.linalg.norm(w))
+        w, norm = _unit_wrench(wrench, length_scale)
         if k == 0 or norm < 1e-12:
             return ForceSolution(np.zeros((k, 3)), 1.0 if norm >= 1e-12 else 0.0, "no contacts" if k == 0 else "zero")
-        w /= norm
         frames = contact_frames(np.asarray(inward_normals, dtype=np.float64))
         g_mat = grasp_matrix(np.asarray(positions, dtype=np.float64) / length_scale, frames)
         problem, f, g, wp, mu = self._problem(k)
@@ -288,15 +437,20 @@ def hand_cloud_lookup(extra_dir: str | Path | None = None) -> Callable[[str], np
 
 
 class ContactPredictor:
-    """Load a checkpoint once; :meth:`predict` answers queries (see the module docstring)."""
+    """Load a checkpoint once; :meth:`predict` answers queries (see the module docstring).
+
+    ``selection`` picks the rigid contacts: ``"wrench"`` (default), ``"nms"`` or ``"random"`` (module docstring).
+    """
 
     def __init__(self, checkpoint: str | Path | None = None, *, device: str = "cpu",
                  hand_cloud: Callable[[str], np.ndarray] | None = None, nms: NMSConfig = NMSConfig(),
-                 forces: FrictionConeProgram | None = None, num_threads: int = 0):
+                 forces: FrictionConeProgram | None = None, num_threads: int = 0, selection: str = "wrench"):
         import torch
 
         from contact_net.core.checkpoint import load_checkpoint
 
+        if selection not in SELECTIONS:
+            raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
         if num_threads > 0:
             torch.set_num_threads(num_threads)
         path = Path(checkpoint) if checkpoint else shipped_checkpoint()
@@ -314,6 +468,7 @@ class ContactPredictor:
         self.model = ckpt.build_model(self.device).for_inference()
         self.hand_cloud = hand_cloud or hand_cloud_lookup()
         self.nms = nms
+        self.selection = selection
         self.forces = forces or FrictionConeProgram()
         self._hand_features: dict[str, object] = {}
 
@@ -443,17 +598,29 @@ class ContactPredictor:
             wrench, _ = wrench_from_motion(pts[moving] - centre, motion[moving], inertia)
             friction = physics[0] if np.isfinite(physics[0]) and physics[0] > 0 else DEFAULT_FRICTION
             target = _scaled_wrench(wrench, enc.scale, centre)
+            unit_wrench, _ = _unit_wrench(wrench, enc.scale)
         radius = self.nms.radius * enc.scale
         proposals = []
         solved: dict[tuple[int, ...], ForceSolution] = {}  # samples often agree on their contacts
         for s in range(num_samples):
-            peaks = select_contacts(sub.points, heat[s], radius, max_contacts, self.nms, allowed)
+            chosen_gens = None
+            if rigid and self.selection != "nms":
+                cand = self._candidates(sub.points, heat[s], allowed, max_contacts, rng)
+                gens = pyramid_generators(sub.points[cand] - centre, -sub.normals[cand], friction, enc.scale,
+                                          self.forces.facets)
+                chosen, _ = greedy_contacts(gens, unit_wrench, max_contacts, self.nms.selection_tolerance)
+                peaks, chosen_gens = cand[chosen], gens[chosen]  # the candidates are hottest first, so are these
+            else:
+                peaks = select_contacts(sub.points, heat[s], radius, max_contacts, self.nms, allowed)
             contact_idx = idx[peaks]
             if rigid:
                 key = tuple(int(i) for i in contact_idx)
                 if key not in solved:
-                    solved[key] = self.forces.solve(pts[contact_idx] - centre, -normals[contact_idx], wrench,
-                                                    friction, enc.scale)
+                    # The screen's own solution is the program's optimum whenever it keeps the normal-force bounds
+                    # (the program's feasible set is the screen's, cut by them): only otherwise is it solved.
+                    sol = None if chosen_gens is None else pyramid_solution(chosen_gens, unit_wrench, self.forces)
+                    solved[key] = sol or self.forces.solve(pts[contact_idx] - centre, -normals[contact_idx], wrench,
+                                                           friction, enc.scale)
                 sol = solved[key]
                 forces, residual, score = sol.forces, sol.residual, 1.0 - sol.residual
             else:
@@ -468,6 +635,17 @@ class ContactPredictor:
         timings["contacts_s"] = time.perf_counter() - t0
         total = time.perf_counter() - t_start
         return Prediction(proposals, target, enc.scale, idx, timings, total)
+
+    def _candidates(self, points: np.ndarray, heat: np.ndarray, allowed: np.ndarray, max_contacts: int,
+                    rng: np.random.Generator) -> np.ndarray:
+        """Indices into the network's points that the wrench-aware selection chooses from, hottest first: points
+        spread over the hot region (``selection="wrench"``, :func:`select_candidates`) or as many uniformly
+        random allowed points (``"random"``, drawn from ``rng``)."""
+        if self.selection == "wrench":
+            return select_candidates(points, heat, self.nms, allowed, max_contacts)
+        region = np.flatnonzero(allowed)
+        cand = rng.choice(region, size=min(max(self.nms.candidates, max_contacts), len(region)), replace=False)
+        return cand[np.argsort(-heat[cand], kind="stable")]
 
 
 @dataclass

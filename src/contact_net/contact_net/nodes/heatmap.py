@@ -57,6 +57,9 @@ INTERFACE = NodeInterface(
         Param("hand_cloud_dir", "", "folder of extra hand clouds NAME.npy ((2048, 6): xyz m + outward normals, "
               "from `contact_net hand-cloud NAME --out DIR`), looked up before the built-in hands", read_only=True),
         Param("publish_best", True, "publish the best proposal on ~/best_heatmap"),
+        Param("selection", "wrench", "rigid contact selection: wrench (the few contacts, among points spread over "
+              "the hot decile, whose friction cones realise the wrench) or nms (the hottest NMS peaks)",
+              read_only=True),
     ),
     publications=(
         Endpoint("~/best_heatmap", "sensor_msgs/PointCloud2",
@@ -153,9 +156,12 @@ class HeatmapNode(Node):
             torch.set_num_threads(int(p["threads"]))
         if not 1 <= int(p["max_contacts"]) <= 4 or not 1 <= int(p["num_samples"]) <= 64:
             raise NodeStartError("max_contacts must be in 1..4 and num_samples in 1..64")
+        if p["selection"] not in ("wrench", "nms"):
+            raise NodeStartError(f"selection must be 'wrench' or 'nms', got {p['selection']!r}")
         try:
             self.predictor = ContactPredictor(p["checkpoint"] or None, device=str(p["device"]),
-                                              hand_cloud=hand_cloud_lookup(p["hand_cloud_dir"] or None))
+                                              hand_cloud=hand_cloud_lookup(p["hand_cloud_dir"] or None),
+                                              selection=str(p["selection"]))
         except ContactError as exc:
             if p["checkpoint"]:  # an explicitly configured checkpoint must be there
                 raise NodeStartError(exc.message) from None
