@@ -21,6 +21,7 @@
   <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-numba</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <!-- pip-only (requirements/requirements.txt): open3d, pybullet, manifold3d, coacd, ray, safetensors, cvxpy -->
 
