@@ -77,3 +77,11 @@ def three_nearest(xyz: np.ndarray, known: np.ndarray) -> tuple[np.ndarray, np.nd
             idx[batch, q, 0], idx[batch, q, 1], idx[batch, q, 2] = i0, i1, i2
             dist[batch, q, 0], dist[batch, q, 1], dist[batch, q, 2] = d0, d1, d2
     return idx, dist
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's on-disk cache) both kernels on a toy cloud, so that no query pays for
+    compilation (about a second, once per machine)."""
+    pts = np.random.default_rng(0).random((1, 16, 3), dtype=np.float32)
+    farthest_point_indices(pts, 4)
+    three_nearest(pts, np.ascontiguousarray(pts[:, :4]))

@@ -471,6 +471,10 @@ class ContactPredictor:
         self.selection = selection
         self.forces = forces or FrictionConeProgram()
         self._hand_features: dict[str, object] = {}
+        if self.device.type == "cpu":
+            from contact_net.core.kernels import warm_up
+
+            warm_up()  # the encoder's compiled geometry: compile or load now, not inside the first query
 
     # ---- inputs -----------------------------------------------------------------------------------------
     def hand_feature(self, name: str):
