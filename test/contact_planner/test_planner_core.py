@@ -188,6 +188,16 @@ def test_stopping_early_decides_validity_like_the_full_clearance(wall, wall_part
         assert np.array_equal(early[valid], full[valid])  # nothing stopped early: the same value
 
 
+def test_a_non_finite_pose_is_never_valid(wall, wall_parts):
+    _obj, _, checker, validator, _tree = wall_parts
+    good = np.r_[wall.start]
+    for bad_value in (np.nan, np.inf):
+        bad = good.copy()
+        bad[1] = bad_value
+        assert checker.clearance(np.stack([good, bad]), 0.01)[1] == -np.inf
+        assert not validator.state_valid(bad) and not validator.check(good, bad)
+
+
 def test_coarse_clearance_is_a_lower_bound_within_a_fine_sphere_of_exact(wall, wall_parts):
     obj, _, checker, _, _tree = wall_parts
     poses = random_poses(np.random.default_rng(7), wall.bounds_lo, wall.bounds_hi, 300)

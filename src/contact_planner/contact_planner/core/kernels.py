@@ -133,8 +133,12 @@ def pose_clearance(pose, need, stop_below, params, centers, radii, children, fin
 
     ``params = [sphere_need_cap, point_need_cap, exact (0/1), point inflation, cap]``. Returns as soon as one
     sphere's bound drops below ``stop_below``: the value is then below ``stop_below`` but not the clearance
-    (another sphere may be closer), which is all a validity test at ``stop_below`` needs.
+    (another sphere may be closer), which is all a validity test at ``stop_below`` needs. A non-finite pose
+    has clearance ``-inf``.
     """
+    for i in range(7):
+        if not math.isfinite(pose[i]):
+            return -math.inf  # never valid (and no cell index is computed from it)
     sphere_need = min(need, params[0])
     point_need = min(need, params[1])
     exact = params[2] > 0.5
