@@ -142,8 +142,9 @@ def test_bad_inputs_are_answered_with_codes_and_the_node_keeps_serving(node, ros
 
 
 def test_default_checkpoint_serves_or_the_node_says_why(launch, ros, tmp_path):
-    """An explicitly configured missing checkpoint refuses to start; the default (shipped) one serves a real
-    hand's request, or, where none is shipped, the node starts and answers CHECKPOINT_UNAVAILABLE."""
+    """An explicitly configured missing checkpoint or an unknown selection refuses to start; the default (shipped)
+    one serves a real hand's request, or, where none is shipped, the node starts and answers
+    CHECKPOINT_UNAVAILABLE."""
     from contact_interfaces.srv import PredictContacts
     from contact_net.core.predictor import shipped_checkpoint
 
@@ -151,6 +152,9 @@ def test_default_checkpoint_serves_or_the_node_says_why(launch, ros, tmp_path):
                  node_name="heatmap_missing")
     assert bad.wait(60) == 2, bad.output()
     assert "no checkpoint" in bad.output()
+    unknown = launch("heatmap_node", params={"selection": "hottest"}, node_name="heatmap_bad_selection")
+    assert unknown.wait(60) == 2, unknown.output()
+    assert "selection must be" in unknown.output()
     default = launch("heatmap_node", node_name="heatmap_default", remap={SERVICE: "predict_contacts_default"})
     if shipped_checkpoint().exists():  # the shipped network answers for a real hand, unseen in training
         res = ros.call(PredictContacts, "predict_contacts_default", make_request(hand="allegro_hand"), timeout=120.0)
