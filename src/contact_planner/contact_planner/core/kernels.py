@@ -147,6 +147,8 @@ def pose_clearance(pose, need, stop_below, params, centers, radii, children, fin
     _rotation(pose[3], pose[4], pose[5], pose[6], r)
     px, py, pz = pose[0], pose[1], pose[2]
     result = params[4]
+    # The body-to-world transform is written out at each level on purpose: a shared helper (inlined by numba or
+    # by LLVM) measured 30-60 % slower on the planner suite.
     for s in range(centers.shape[0]):
         c0, c1, c2 = centers[s, 0], centers[s, 1], centers[s, 2]
         x = r[0, 0] * c0 + r[0, 1] * c1 + r[0, 2] * c2 + px
