@@ -9,9 +9,13 @@
    player starts paused and is resumed (its ``~/resume`` service) once the chain is subscribed.
 3. The recorded clouds are read back, compared with the rendered geometry (every point must
    lie on a rendered surface: its distance to the depth the renderer reports), and drawn to
-   ``out/demo/report.png``.
+   ``OUT/report.png``.
 
     python tools/demo.py [--frames 20] [--width 640 --height 480] [--out out/demo]
+
+The graph runs with ``OUT`` as its working directory (demo.yaml's bag paths are relative), so
+any output folder works.  ``OUT`` is emptied first only when it is empty already or holds an
+earlier demo's output (the marker file ``.demo-output``); any other folder is refused.
 
 Prints a summary, then one JSON line last.  Exit 1 when frames are lost or wrong.
 """
@@ -100,13 +104,29 @@ def render_bag(path: Path, frames: int, width: int, height: int, rate_hz: float)
     return depths
 
 
-def run_graph(timeout_s: float) -> tuple[int, float]:
-    """Bring the graph up, start the (paused) player once every consumer is subscribed."""
+MARKER = ".demo-output"
+
+
+def prepare_out(out: Path) -> None:
+    """Make ``out`` an empty folder, refusing to delete anything that is not an earlier demo's output."""
+    if out.exists():
+        if not out.is_dir():
+            raise SystemExit(f"[demo] --out {out}: not a folder")
+        if any(out.iterdir()) and not (out / MARKER).exists():
+            raise SystemExit(f"[demo] --out {out}: the folder is not empty and holds no earlier demo output "
+                             f"({MARKER}); choose an empty or new folder")
+        shutil.rmtree(out)
+    out.mkdir(parents=True)
+    (out / MARKER).write_text("written by tools/demo.py; the folder is emptied by the next run\n")
+
+
+def run_graph(out: Path, timeout_s: float) -> tuple[int, float]:
+    """Bring the graph up in ``out``, start the (paused) player once every consumer is subscribed."""
     import rclpy
     from std_srvs.srv import Trigger
 
     start = time.monotonic()
-    graph = subprocess.Popen(["contact_launch", str(ROOT / "config/graphs/demo.yaml")], cwd=ROOT)
+    graph = subprocess.Popen(["contact_launch", str(ROOT / "config/graphs/demo.yaml")], cwd=out)
     rclpy.init()
     node = rclpy.create_node("demo_supervisor")
     try:
@@ -211,10 +231,8 @@ def main() -> int:
     parser.add_argument("--rate", type=float, default=5.0, help="frame rate of the recorded sequence [Hz]")
     parser.add_argument("--out", type=Path, default=ROOT / "out/demo")
     args = parser.parse_args()
-    if args.out.resolve() != (ROOT / "out/demo").resolve():
-        parser.error("the demo graph reads and writes out/demo; --out is fixed for now")
-    shutil.rmtree(args.out, ignore_errors=True)
-    args.out.mkdir(parents=True)
+    args.out = args.out.resolve()
+    prepare_out(args.out)
 
     print(f"[demo] 1/3 rendering {args.frames} RGB-D frames ({args.width}x{args.height}) -> {args.out / 'rgbd'}")
     t = time.monotonic()
@@ -222,7 +240,7 @@ def main() -> int:
     render_s = time.monotonic() - t
 
     print("[demo] 2/3 contact_launch config/graphs/demo.yaml (player -> rgbd_to_cloud_node -> recorder)")
-    rc, graph_s = run_graph(timeout_s=120 + args.frames / args.rate)
+    rc, graph_s = run_graph(args.out, timeout_s=120 + args.frames / args.rate)
     if rc != 0:
         print(f"[demo] the graph exited with code {rc}", file=sys.stderr)
         return 1

@@ -1,12 +1,12 @@
 # The demo graph (make demo): replay a recorded RGB-D sequence through rgbd_to_cloud_node and
-# record the clouds it publishes.  Paths are relative to the working directory (the repository
-# root under `make demo`); tools/demo.py renders out/demo/rgbd first.
+# record the clouds it publishes.  Paths are relative to the working directory: tools/demo.py runs the
+# graph in its output folder (out/demo under `make demo`) after rendering rgbd/ there.
 graph: demo
 nodes:
   - name: recorder
     package: contact_common
     executable: contact_bag
-    args: [record, -o, out/demo/clouds, camera/depth/color/points]
+    args: [record, -o, clouds, camera/depth/color/points]
     required: false
   - name: rgbd_to_cloud
     package: contact_perception
@@ -20,4 +20,4 @@ nodes:
     # Starts paused (tools/demo.py resumes it once every consumer is subscribed) and waits until its
     # own publishers are matched (DDS matching, not just graph discovery); when the bag
     # ends it lingers 1 s for the last cloud, exits 0, and the graph stops.
-    args: [play, out/demo/rgbd, --start-paused, --wait-for-subscribers, "20", --linger, "1.0"]
+    args: [play, rgbd, --start-paused, --wait-for-subscribers, "20", --linger, "1.0"]

@@ -16,7 +16,7 @@ import yaml
 from contact_common.bringup import GraphError, load_graph, main, node_command
 from contact_common.launch_file import generate_launch_source, node_kwargs
 from contact_common.node import parameter_text
-from contact_common.testing import RosHarness, repo_root
+from contact_common.testing import repo_root, wait_until
 
 ROOT = repo_root()
 EXAMPLE = ROOT / "config" / "graphs" / "example_talker.yaml"
@@ -47,6 +47,24 @@ helper = subprocess.Popen(["sleep", "300"])  # inherits the ignored signals
 print(f"ready {helper.pid}", flush=True)
 while True:
     time.sleep(1)
+"""
+SLOW_STARTER = """
+import time
+time.sleep(3)  # stands for a slow start-up (site's .pth hooks, heavy imports): no handler, no output yet
+try:
+    print("ready", flush=True)
+    while True:
+        time.sleep(1)
+except KeyboardInterrupt:
+    pass
+"""
+MUTE = """
+import time
+try:
+    while True:
+        time.sleep(1)
+except KeyboardInterrupt:
+    pass
 """
 LEAVER = """
 import subprocess, time
@@ -82,7 +100,7 @@ def gone(pid: int) -> bool:
 
 def wait_for_output(proc, text: str, timeout: float = 15.0) -> None:
     try:
-        RosHarness.wait_until(lambda: text in proc.output(), timeout, f"{text!r} in the output")
+        wait_until(lambda: text in proc.output(), timeout, f"{text!r} in the output")
     except TimeoutError as exc:
         raise AssertionError(f"{exc}; output so far:\n{proc.output()}") from None
 
@@ -449,6 +467,59 @@ def test_output_is_prefixed_and_a_required_node_finishing_ends_the_graph_with_0(
     assert gone(int((tmp_path / "logs" / "sleeper.pid").read_text()))
 
 
+def test_a_node_still_starting_is_signalled_only_once_it_has_started(tmp_path, launch):
+    # The required node ends at once, while the other is still starting: before it runs its own code a
+    # SIGINT would end it with a traceback and exit 1 (seen: SIGINT during site's imports).
+    graph = write_graph(
+        tmp_path,
+        [
+            {"name": "slow", "executable": script(tmp_path, "slow", SLOW_STARTER), "required": False},
+            {"name": "echo", "executable": script(tmp_path, "echo", ECHO)},
+        ],
+    )
+    proc = launch("contact_launch", graph)
+    assert proc.wait(30) == 0, proc.output()
+    out = proc.output()
+    assert "waiting for 'slow' to finish starting before stopping" in out
+    assert "[slow] ready" in out and "node 'slow' exited with code 0" in out
+
+
+def test_a_ros_node_stopped_right_after_its_start_stops_cleanly(tmp_path, launch):
+    # run_node reports its start (CONTACT_READY_FD) once SIGINT is an orderly stop; the supervisor waits
+    # for that, so the talker is not interrupted while it imports rclpy.
+    graph = write_graph(
+        tmp_path,
+        [
+            {"name": "talker", "executable": str(TALKER), "required": False},
+            {"name": "echo", "executable": script(tmp_path, "echo", ECHO)},
+        ],
+    )
+    proc = launch("contact_launch", graph)
+    assert proc.wait(30) == 0, proc.output()
+    assert "node 'talker' exited with code 0" in proc.output()
+
+
+def test_a_program_that_never_reports_its_start_is_stopped_after_the_start_grace(tmp_path, launch):
+    graph = write_graph(
+        tmp_path,
+        [
+            {"name": "mute", "executable": script(tmp_path, "mute", MUTE), "required": False},
+            {"name": "echo", "executable": script(tmp_path, "echo", ECHO)},
+        ],
+    )
+    proc = launch("contact_launch", graph, "--start-grace", "1.5")
+    assert proc.wait(30) == 0, proc.output()
+    out = proc.output()
+    assert "waiting for 'mute' to finish starting before stopping" in out
+    assert "node 'mute' exited with code 0" in out
+
+
+def test_start_grace_must_not_be_negative(tmp_path, capsys):
+    graph = write_graph(tmp_path, [{"name": "echo", "executable": script(tmp_path, "echo", ECHO)}])
+    assert main([str(graph), "--start-grace", "-1"]) == 2
+    assert "--start-grace must not be negative" in capsys.readouterr().err
+
+
 def test_stop_escalates_to_sigterm_then_sigkill_of_the_group(tmp_path, launch):
     graph = write_graph(tmp_path, [{"name": "stubborn", "executable": script(tmp_path, "stubborn", STUBBORN)}])
     proc = launch("contact_launch", graph, "--shutdown-timeout", "0.3", "--log-dir", tmp_path / "logs")
@@ -462,7 +533,7 @@ def test_stop_escalates_to_sigterm_then_sigkill_of_the_group(tmp_path, launch):
     assert "'stubborn' still running after 0.3 s: sending SIGKILL" in out
     assert "node 'stubborn' exited with code -9 (killed by SIGKILL)" in out
     assert gone(int((tmp_path / "logs" / "stubborn.pid").read_text()))
-    RosHarness.wait_until(lambda: gone(helper), 5.0, "the node's helper process to go")
+    wait_until(lambda: gone(helper), 5.0, "the node's helper process to go")
 
 
 def test_processes_a_node_leaves_in_its_group_are_killed(tmp_path, launch):
@@ -474,7 +545,7 @@ def test_processes_a_node_leaves_in_its_group_are_killed(tmp_path, launch):
     assert proc.wait(20) == 1, proc.output()
     assert "node 'leaver' exited with code 0" in proc.output()
     assert f"node 'leaver' left 1 process(es) in its group ({helper}): sending SIGKILL" in proc.output()
-    RosHarness.wait_until(lambda: gone(helper), 5.0, "the left-over process to go")
+    wait_until(lambda: gone(helper), 5.0, "the left-over process to go")
 
 
 def test_a_node_that_cannot_be_spawned_stops_the_others_and_exits_2(tmp_path, launch):
@@ -496,7 +567,7 @@ def test_nodes_get_sigterm_when_contact_launch_is_killed(tmp_path, launch):
     pid = int((tmp_path / "logs" / "sleeper.pid").read_text())
     proc.send(signal.SIGKILL)
     proc.wait(10)
-    RosHarness.wait_until(lambda: gone(pid), 10.0, "the orphaned node to get its parent-death SIGTERM")
+    wait_until(lambda: gone(pid), 10.0, "the orphaned node to get its parent-death SIGTERM")
 
 
 # --------------------------------------------------------------------------- supervisor, ROS nodes

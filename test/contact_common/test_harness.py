@@ -70,3 +70,87 @@ def test_sigkilled_participant_leaves_no_shm_after_cleanup(ros, launch):
     in_use = _paths_in_use()
     for path in orphaned & set(fastdds_shm_files()):
         assert str(path) in in_use, path
+
+
+# --------------------------------------------------------------------------- harness threading
+
+
+@pytest.mark.dds
+def test_entities_made_and_destroyed_while_the_executor_spins_never_kill_it(ros_domain):
+    # Action clients, clients, subscriptions and publishers come and go while the executor is busy
+    # (a 1 ms timer keeps it building wait sets): made and destroyed on the executor thread, none can
+    # be added to a wait set after it was destroyed ("action client pointer is invalid").
+    from control_msgs.action import FollowJointTrajectory
+    from std_msgs.msg import String
+    from std_srvs.srv import Trigger
+
+    from contact_common.testing import RosHarness
+
+    harness = RosHarness("harness_under_test")
+    try:
+        harness.on_executor(lambda: harness.node.create_timer(0.001, lambda: None))
+        pub = harness.publisher(String, "harness_churn")
+        for i in range(150):
+            action = harness.action_client(FollowJointTrajectory, f"churn_{i % 7}/follow_joint_trajectory")
+            client = harness.client(Trigger, f"churn_{i % 5}")
+            buf = harness.subscribe(String, "harness_churn")
+            harness.destroy(action)
+            harness.destroy(client)
+            harness.unsubscribe(buf)
+        assert harness.died is None, harness.died
+        buf = harness.subscribe(String, "harness_churn")
+        harness.wait_for_subscribers("harness_churn")
+        harness.wait_until(lambda: (pub.publish(String(data="still alive")), len(buf))[1] > 0, 10.0, "a message")
+        assert buf.messages[0].data == "still alive"
+    finally:
+        harness.close()
+
+
+@pytest.mark.dds
+def test_a_dead_executor_fails_the_next_use_at_once(ros_domain):
+    import time
+
+    from std_msgs.msg import String
+
+    from contact_common.testing import HarnessDied, RosHarness
+
+    harness = RosHarness("harness_to_kill")
+    try:
+        buf = harness.subscribe(String, "nobody_publishes_here")
+
+        def boom() -> None:
+            raise RuntimeError("a callback failed")
+
+        harness.on_executor(lambda: harness.node.create_timer(0.01, boom))
+        harness.wait_until(lambda: harness.died is not None, 10.0, "the executor to die")
+        start = time.monotonic()
+        with pytest.raises(HarnessDied, match="a callback failed"):
+            buf.wait_for(1, timeout=30.0)
+        with pytest.raises(HarnessDied):
+            harness.subscribe(String, "chatter")
+        assert time.monotonic() - start < 5.0
+    finally:
+        harness.close()
+
+
+def test_the_test_during_which_the_harness_died_fails(pytester):
+    pytester.makeconftest('pytest_plugins = ["contact_common.testing"]\n')
+    pytester.makepyfile(
+        """
+        import pytest
+
+        def test_kills_it(ros):
+            def boom():
+                raise RuntimeError("a callback failed")
+            ros.on_executor(lambda: ros.node.create_timer(0.01, boom))
+            ros.wait_until(lambda: ros.died is not None, 10.0, "the executor to die")
+
+        def test_later(ros):
+            from std_msgs.msg import String
+            ros.subscribe(String, "chatter")
+        """
+    )
+    result = pytester.runpytest_subprocess("-p", "no:cacheprovider", "-p", "no:dash")
+    result.assert_outcomes(failed=2)
+    result.stdout.fnmatch_lines(["*HarnessDied: the ROS harness's executor thread died during this test*"])
+    result.stdout.fnmatch_lines(["*HarnessDied: the harness executor thread died during *test_kills_it*"])

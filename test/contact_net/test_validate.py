@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 
 from contact_net.core import rigid
-from contact_net.core.example import hull_inertia, rigid_motion
-from contact_net.core.validate import RigidValidator, validate
+from contact_net.core.example import fit_rigid_transform, hull_inertia, rigid_motion
+from contact_net.core.validate import DEFAULT_THRESHOLD, RigidValidator, validate
 
 RECIPE = {"family": "l_shape", "params": {"long": 1.0, "short": 0.6, "thickness": 0.2, "width": 0.3}, "seed": 0}
 
@@ -29,6 +29,16 @@ def test_correct_labels_agree(examples):
         assert ok and agreement > 0.999
 
 
+def test_the_validation_threshold_is_far_from_every_label(examples):
+    # Whether an example is kept must not depend on the machine: correct labels agree to ~1 - 1e-9
+    # and wrong ones are negative, so a threshold of 0.95 decides with a margin of > 0.04 either way,
+    # orders of magnitude above pybullet's differences between builds.
+    assert DEFAULT_THRESHOLD <= 0.96
+    for example in examples:
+        assert validate(example)[1] - DEFAULT_THRESHOLD > 0.04
+        assert validate(dataclasses.replace(example, contact_forces=-example.contact_forces))[1] < 0.0
+
+
 def test_flipped_forces_are_caught(examples):
     for example in examples:
         wrong = dataclasses.replace(example, contact_forces=-example.contact_forces)
@@ -36,10 +46,23 @@ def test_flipped_forces_are_caught(examples):
         assert not ok and agreement < -0.99
 
 
+def first_order_field(points: np.ndarray, motion: np.ndarray) -> np.ndarray:
+    rotvec, t, _ = fit_rigid_transform(points, motion)
+    return t + np.cross(rotvec, points)
+
+
 def test_flipped_or_foreign_motion_is_caught(examples):
+    # A flipped displacement field is not a rigid motion once the example turns (the label's rotation
+    # is up to ~0.5 rad): its rigid fit is not the exact negation, so the agreement is clearly negative
+    # but not -1 (-0.98 for a 27 degree turn).  What holds on every machine: the flipped motion is
+    # rejected, and the agreement is what the two labelled fields give (pybullet adds < 1e-6 here).
     for example in examples:
         ok, agreement = validate(dataclasses.replace(example, motion=-example.motion))
-        assert not ok and agreement < -0.99
+        labelled = first_order_field(example.points, example.motion)
+        flipped = first_order_field(example.points, -example.motion)
+        expected = float(np.sum(labelled * flipped) / (np.linalg.norm(labelled) * np.linalg.norm(flipped)))
+        assert not ok and agreement < -0.9
+        assert agreement == pytest.approx(expected, abs=1e-3)
     a, b = examples[0], examples[1]
     assert not np.allclose(a.wrench, b.wrench)
     ok, agreement = validate(dataclasses.replace(a, motion=b.motion))

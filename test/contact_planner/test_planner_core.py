@@ -433,3 +433,25 @@ def test_python_rrt_connect_solves_the_wall(wall, wall_parts, recheck):
     assert np.array_equal(path[0], wall.start) and np.array_equal(path[-1], wall.waypoints[0])
     assert recheck(path, wall.object_points, wall.scene_points) >= MARGIN - 1e-9
     assert math.isfinite(float(path.sum()))
+
+
+def test_planning_leaves_no_ompl_objects_behind_at_exit():
+    # A callback or Python MotionValidator that refers back to its SpaceInformation makes a cycle through
+    # C++ that Python's collector cannot free; nanobind then lists every object of it as leaked at exit.
+    import subprocess
+    import sys
+
+    code = (
+        "from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig\n"
+        "from contact_planner.core.scenes import make_problem\n"
+        "from contact_planner.core.validation import PlanningProblem\n"
+        "for scene in ('wall', 'passage'):\n"
+        "    p = make_problem(scene, 'box', seed=3)\n"
+        "    r = ObjectTrajectoryPlanner(PlannerConfig()).plan(PlanningProblem(object_points=p.object_points,\n"
+        "        start=p.start, waypoints=p.waypoints, scene_points=p.scene_points, bounds_lo=p.bounds_lo,\n"
+        "        bounds_hi=p.bounds_hi))\n"
+        "    print(scene, r.stats)\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=240)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert "nanobind: leaked" not in done.stderr, done.stderr[-3000:]

@@ -62,7 +62,6 @@ class Driver:
 
     def __init__(self, ros, launch, ns: str, **params):
         from control_msgs.action import FollowJointTrajectory
-        from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState
 
         self.ros, self.ns = ros, ns
@@ -70,7 +69,7 @@ class Driver:
         self.proc = launch("fake_driver_node", params=all_params, remap={"__ns": ns})
         self.states = ros.subscribe(JointState, f"{ns}/joint_states", qos=50)
         self.clients = {
-            c: ActionClient(ros.node, FollowJointTrajectory, f"{ns}/{c}/follow_joint_trajectory")
+            c: ros.action_client(FollowJointTrajectory, f"{ns}/{c}/follow_joint_trajectory")
             for c in ("arm_controller", "hand_controller")
         }
         for name, client in self.clients.items():
@@ -80,7 +79,7 @@ class Driver:
 
     def close(self) -> None:
         for client in self.clients.values():
-            client.destroy()
+            self.ros.destroy(client)
 
     def send(self, controller: str, g, feedback: list | None = None):
         cb = None if feedback is None else (lambda fb: feedback.append(fb.feedback))
@@ -259,7 +258,7 @@ def test_watchdog_holds_when_the_stream_stops(driver):
     final = [s.position[0] for s in states[-30:]]
     assert max(final) - min(final) < 1e-3  # holding
     assert final[-1] < 0.5  # 3 s at 0.5 rad/s would have reached 1.5
-    driver.ros.node.destroy_publisher(pub)
+    driver.ros.destroy(pub)
 
 
 def _latched():

@@ -64,14 +64,13 @@ class Driver:
 
     def __init__(self, ros, proc, ns: str, controllers):
         from control_msgs.action import FollowJointTrajectory
-        from rclpy.action import ActionClient
         from sensor_msgs.msg import JointState
         from std_msgs.msg import Bool
 
         from contact_common.qos import LATCHED
 
         self.ros, self.proc, self.ns = ros, proc, ns
-        self.clients = {c: ActionClient(ros.node, FollowJointTrajectory, f"{ns}/{c}/follow_joint_trajectory")
+        self.clients = {c: ros.action_client(FollowJointTrajectory, f"{ns}/{c}/follow_joint_trajectory")
                         for c in controllers}
         for name, client in self.clients.items():
             assert client.wait_for_server(timeout_sec=TIMEOUT), f"{name} server not up\n{proc.output()}"
@@ -82,7 +81,7 @@ class Driver:
 
     def close(self) -> None:
         for client in self.clients.values():
-            client.destroy()
+            self.ros.destroy(client)
         self.ros.unsubscribe(self.states)
         self.ros.unsubscribe(self.estopped)
 

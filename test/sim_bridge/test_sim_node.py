@@ -14,10 +14,9 @@ SIM_PARAMS = {"camera_width": 160, "camera_height": 120, "camera_rate_hz": 5.0}
 def send_goal(ros, controller: str, joints, targets, duration_s: float = 1.5, timeout: float = 60.0, ns: str = ""):
     """FollowJointTrajectory goal → (accepted, result)."""
     from control_msgs.action import FollowJointTrajectory
-    from rclpy.action import ActionClient
     from trajectory_msgs.msg import JointTrajectoryPoint
 
-    client = ActionClient(ros.node, FollowJointTrajectory, f"{ns}/{controller}/follow_joint_trajectory")
+    client = ros.action_client(FollowJointTrajectory, f"{ns}/{controller}/follow_joint_trajectory")
     try:
         assert client.wait_for_server(timeout_sec=30.0), f"no action server {controller}"
         goal = FollowJointTrajectory.Goal()
@@ -33,7 +32,7 @@ def send_goal(ros, controller: str, joints, targets, duration_s: float = 1.5, ti
             return False, None
         return True, ros.in_executor(handle.get_result_async, timeout).result
     finally:
-        client.destroy()
+        ros.destroy(client)
 
 
 def latest_positions(ros, names, timeout=10.0, ns: str = ""):

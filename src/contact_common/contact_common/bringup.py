@@ -46,7 +46,7 @@ Command line
 ::
 
     contact_launch GRAPH.yaml [-p NODE.PARAM:=VALUE ...] [--dry-run] [--log-dir DIR]
-                   [--shutdown-timeout S] [--generate-launch OUT.launch.py]
+                   [--shutdown-timeout S] [--start-grace S] [--generate-launch OUT.launch.py]
 
 Exit codes (details in :data:`EXIT_CODES_HELP`, which ``contact_launch --help`` prints):
 0 the graph ended cleanly, 1 a required node failed or a node did not stop cleanly,
@@ -87,7 +87,10 @@ exit codes:
      was stopping
   2  cannot start: bad command line, invalid graph file, a node that could not be spawned
 Exits of nodes with `required: false` are reported and never change the exit code by
-themselves; when every node has exited and none was required, the code is 0."""
+themselves; when every node has exited and none was required, the code is 0.
+No node is signalled while it is still starting: stopping waits (at most --start-grace)
+until each has reported its start (every node run by contact_common's node runner does),
+printed a line, or run that long."""
 
 GRAPH_KEYS = ("graph", "env", "nodes")
 NODE_KEYS = (
@@ -463,6 +466,14 @@ def build_parser() -> argparse.ArgumentParser:
         help="seconds to wait after SIGINT, and again after SIGTERM, before escalating (default 5)",
     )
     parser.add_argument(
+        "--start-grace",
+        type=float,
+        default=10.0,
+        metavar="S",
+        help="when stopping, wait at most this long for nodes still starting (a node has started once it "
+        "reported so, printed a line or ran this long) before sending SIGINT (default 10)",
+    )
+    parser.add_argument(
         "--generate-launch",
         type=Path,
         metavar="OUT.launch.py",
@@ -481,6 +492,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     opts = parser.parse_args(argv)
     if not opts.shutdown_timeout > 0:
         return _error(f"--shutdown-timeout must be positive, got {opts.shutdown_timeout}")
+    if not opts.start_grace >= 0:
+        return _error(f"--start-grace must not be negative, got {opts.start_grace}")
     generating = opts.generate_launch is not None
     try:
         graph = load_graph(opts.graph, opts.overrides, resolve_executables=not generating)
@@ -504,7 +517,8 @@ def main(argv: Sequence[str] | None = None) -> int:
 
     from contact_common.supervisor import Supervisor
 
-    return Supervisor(graph, log_dir=opts.log_dir, shutdown_timeout_s=opts.shutdown_timeout).run()
+    return Supervisor(graph, log_dir=opts.log_dir, shutdown_timeout_s=opts.shutdown_timeout,
+                      start_grace_s=opts.start_grace).run()
 
 
 if __name__ == "__main__":

@@ -192,6 +192,26 @@ def wants_help(argv: Sequence[str]) -> bool:
     return bool(known.help)
 
 
+READY_FD_ENV = "CONTACT_READY_FD"
+
+
+def report_started() -> None:
+    """Tell ``contact_launch`` that this process handles SIGINT/SIGTERM now (no-op outside it).
+
+    The supervisor passes the write end of a pipe in ``CONTACT_READY_FD`` and does not signal a
+    node before it has written to it (see :mod:`contact_common.supervisor`).  The variable is
+    removed, so processes this one starts do not report for it.
+    """
+    fd = os.environ.pop(READY_FD_ENV, None)
+    if fd is None:
+        return
+    try:
+        os.write(int(fd), b"READY=1\n")
+        os.close(int(fd))
+    except (OSError, ValueError):
+        pass  # not a pipe of ours (a stale variable): nothing to tell
+
+
 def run_node(
     factory: Callable[[], Any],
     interface: NodeInterface,
@@ -209,16 +229,20 @@ def run_node(
         print(interface.usage())
         return EXIT_OK
 
-    import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
-    from rclpy.signals import SignalHandlerOptions
-
     stop = threading.Event()
 
     def on_signal(signum, _frame):
         stop.set()
 
+    # First of all: from here on a SIGINT/SIGTERM is an orderly stop, wherever it arrives (a signal
+    # during the imports or the node's construction stops the node as soon as it is built).
     previous = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    report_started()
+
+    import rclpy
+    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.signals import SignalHandlerOptions
+
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     node = None
     executor = None

@@ -6,6 +6,18 @@ the shutdown timeout for them to exit, SIGTERM to those left, the timeout again,
 SIGKILL of their process groups.  Processes a node leaves behind in its group are killed
 at the end.  A second SIGINT/SIGTERM while stopping skips the wait of the current step.
 
+**No node is signalled while it is still starting.**  A SIGINT that reaches a Python
+interpreter before its program runs (while ``site`` imports the installed ``.pth`` hooks, or
+while the node module imports its libraries) ends it with a traceback and exit 1 — not a
+clean stop, though nothing was wrong.  So each node gets a pipe whose write end is named by
+``CONTACT_READY_FD`` in its environment; :func:`contact_common.node.run_node` (every node of
+this project) writes ``READY=1`` to it as soon as its own signal handling is installed.  A
+node counts as *started* once it has reported so, written its first line of output (for
+programs that do not know the pipe), or run for ``start_grace_s``.  Stopping the graph first
+waits (at most that long) until every node still running has started, then sends SIGINT; so a
+graph whose required node ends at once still stops every other node cleanly, and the exit
+codes are judged as usual.
+
 Everything runs on one thread: a selector loop reads every node's stdout and stderr
 (relayed line by line as ``[name] line``, coloured when the output is a terminal), polls
 for exits and acts on the signals that the handlers only record.  Having no other thread
@@ -32,10 +44,12 @@ from pathlib import Path
 from typing import IO, TextIO
 
 from contact_common.bringup import EXIT_CANNOT_START, EXIT_NODE_FAILED, EXIT_OK, GraphSpec, NodeSpec, node_command
+from contact_common.node import READY_FD_ENV
 
 TAIL_LINES = 20  # lines of a failed node's output repeated with its exit message
 POLL_S = 0.1  # how often exits and signals are looked at
 KILL_WAIT_S = 5.0  # after SIGKILL only an uninterruptible sleep can delay the exit
+START_GRACE_S = 10.0  # a node that neither reports its start nor prints counts as started after this
 MAX_LINE_BYTES = 1 << 16  # a longer line without newline is relayed in pieces
 STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
 # A node stopped cleanly when it exited with 0 or because of the SIGINT it was sent
@@ -109,6 +123,9 @@ class _Child:
     files: list[IO[bytes]] = field(default_factory=list)  # its stdout and stderr pipes still open
     partial: dict[int, bytes] = field(default_factory=dict)  # fd -> bytes after the last newline
     tail: deque[str] = field(default_factory=lambda: deque(maxlen=TAIL_LINES))
+    ready: IO[bytes] | None = None  # read end of its start-up pipe while open
+    started_at: float = field(default_factory=time.monotonic)
+    started: bool = False  # reported READY, printed, or ran for the start grace
     reported: bool = False
     escalated: bool = False  # needed SIGTERM or SIGKILL to stop
 
@@ -133,6 +150,7 @@ class Supervisor:
         *,
         log_dir: Path | None = None,
         shutdown_timeout_s: float = 5.0,
+        start_grace_s: float = START_GRACE_S,
         stdout: TextIO | None = None,
         stderr: TextIO | None = None,
         colour: bool | None = None,
@@ -140,6 +158,7 @@ class Supervisor:
         self.graph = graph
         self.log_dir = log_dir
         self.shutdown_timeout_s = shutdown_timeout_s
+        self.start_grace_s = start_grace_s
         self._out = stdout or sys.stdout
         self._err = stderr or sys.stderr
         self._colour = self._out.isatty() if colour is None else colour
@@ -161,6 +180,8 @@ class Supervisor:
             for child in self._children:
                 for f in child.files:
                     f.close()
+                if child.ready is not None:
+                    child.ready.close()
                 if child.log is not None:
                     child.log.close()
             self._selector.close()
@@ -202,6 +223,8 @@ class Supervisor:
             if self._colour:
                 env.setdefault("RCUTILS_COLORIZED_OUTPUT", "1")
             log = None
+            ready_r, ready_w = os.pipe()
+            env[READY_FD_ENV] = str(ready_w)
             try:
                 if self.log_dir is not None:
                     log = open(self.log_dir / f"{spec.name}.log", "wb")  # noqa: SIM115 - closed in run()
@@ -212,21 +235,27 @@ class Supervisor:
                     stderr=subprocess.PIPE,
                     env=env,
                     start_new_session=True,
+                    pass_fds=(ready_w,),
                     preexec_fn=preexec,  # safe: no other thread runs in this process
                 )
             except OSError as exc:
+                os.close(ready_r)
                 if log is not None:
                     log.close()
                 raise _SpawnError(f"cannot start node {spec.name!r}: {cmd[0]}: {exc.strerror or exc}") from None
+            finally:
+                os.close(ready_w)
             prefix = f"[{spec.name}] "
             if self._colour:
                 prefix = f"\033[{_COLOURS[index % len(_COLOURS)]}m[{spec.name}]\033[0m "
-            child = _Child(spec=spec, popen=popen, prefix=prefix, log=log)
+            child = _Child(spec=spec, popen=popen, prefix=prefix, log=log, ready=os.fdopen(ready_r, "rb", 0))
             self._children.append(child)
             for f, is_stderr in ((popen.stdout, False), (popen.stderr, True)):
                 os.set_blocking(f.fileno(), False)
                 self._selector.register(f, selectors.EVENT_READ, (child, is_stderr))
                 child.files.append(f)
+            os.set_blocking(ready_r, False)
+            self._selector.register(child.ready, selectors.EVENT_READ, (child, None))
             if self.log_dir is not None:
                 (self.log_dir / f"{spec.name}.pid").write_text(f"{popen.pid}\n")
             self._say(f"started node {spec.name!r} (pid {popen.pid})")
@@ -253,6 +282,7 @@ class Supervisor:
     def _stop_all(self) -> None:
         """SIGINT, SIGTERM, SIGKILL of the group: each only to nodes the step before did not stop."""
         self._stopping = True
+        self._wait_for_starts()
         waited_s = 0.0
         for sig, wait_s in (
             (signal.SIGINT, self.shutdown_timeout_s),
@@ -291,6 +321,24 @@ class Supervisor:
         deadline = time.monotonic() + 1.0  # the last output of what was just killed
         while self._selector.get_map() and time.monotonic() < deadline:
             self._pump(0.05)
+
+    def _has_started(self, child: _Child) -> bool:
+        if not child.started and time.monotonic() - child.started_at >= self.start_grace_s:
+            child.started = True
+        return child.started
+
+    def _wait_for_starts(self) -> None:
+        """Wait until every running node has started (see the module docstring); at most the start grace."""
+        starting = [c for c in self._children if c.running() and not self._has_started(c)]
+        if not starting:
+            return
+        self._say(f"waiting for {', '.join(repr(c.name) for c in starting)} to finish starting before stopping")
+        signals_seen = len(self._signals)
+        while any(c.running() and not self._has_started(c) for c in starting):
+            self._pump(0.05)
+            if len(self._signals) > signals_seen:
+                self._say(f"{signal.Signals(self._signals[-1]).name} received again: not waiting any longer")
+                return
 
     def _wait_for_exits(self, wait_s: float) -> None:
         deadline = time.monotonic() + wait_s
@@ -344,7 +392,25 @@ class Supervisor:
             return
         for key, _events in self._selector.select(timeout_s):
             child, is_stderr = key.data
-            self._read(child, key.fileobj, is_stderr)
+            if is_stderr is None:
+                self._read_ready(child)
+            else:
+                self._read(child, key.fileobj, is_stderr)
+
+    def _read_ready(self, child: _Child) -> None:
+        """The node's start-up pipe: any byte means it has started; end of file closes it."""
+        try:
+            chunk = os.read(child.ready.fileno(), 64)
+        except BlockingIOError:
+            return
+        except OSError:
+            chunk = b""
+        if chunk:
+            child.started = True
+            return
+        self._selector.unregister(child.ready)
+        child.ready.close()
+        child.ready = None
 
     def _drain(self, child: _Child) -> None:
         """Relay what an exited node wrote; what its leftovers still write comes later."""
@@ -375,6 +441,8 @@ class Supervisor:
         if child.log is not None:
             child.log.write(chunk)
             child.log.flush()
+        if b"\n" in chunk:
+            child.started = True  # a program that writes a line of output is running its own code
         *lines, rest = (child.partial.get(fd, b"") + chunk).split(b"\n")
         for line in lines:
             self._emit(child, line, is_stderr)

@@ -205,8 +205,9 @@ class NodeProcess:
 class MessageBuffer:
     """Messages received on one subscription, with a blocking wait."""
 
-    def __init__(self) -> None:
+    def __init__(self, check: Callable[[], None] | None = None) -> None:
         self.subscription: Any = None
+        self._check = check  # raises when whatever delivers the messages has died
         self.messages: list[Any] = []
         self.stamps_ns: list[int] = []
         self._cond = threading.Condition()
@@ -225,15 +226,35 @@ class MessageBuffer:
         deadline = time.monotonic() + timeout
         with self._cond:
             while len(self.messages) < count:
+                if self._check is not None:
+                    self._check()
                 left = deadline - time.monotonic()
                 if left <= 0:
                     raise TimeoutError(f"received {len(self.messages)} of {count} messages in {timeout:.1f} s")
-                self._cond.wait(left)
+                self._cond.wait(min(left, 0.1))
             return list(self.messages)
 
 
+class HarnessDied(RuntimeError):
+    """The harness's executor thread has died; every later use of the harness raises this."""
+
+
 class RosHarness:
-    """One rclpy node in the test process, spun by a background executor."""
+    """One rclpy node in the test process, spun by a background executor.
+
+    **Threading.** rclpy's executor gathers the node's entities and builds a wait set from them
+    without holding a lock that creation or destruction from another thread would take, so an
+    entity created or destroyed on the test thread can race it: a destroyed action client then
+    fails ``add_to_wait_set`` ("action client pointer is invalid") and the executor thread dies,
+    leaving every later subscription deaf.  So the harness creates and destroys every entity
+    *on the executor thread* (:meth:`on_executor`), between two waits: use :meth:`subscribe`,
+    :meth:`publisher`, :meth:`client`, :meth:`action_client` and :meth:`destroy`, never
+    ``ros.node.create_*`` / ``destroy_*`` from a test.
+
+    **A dead executor fails loudly.** If the executor thread ever dies, the exception is kept;
+    every later call of the harness raises :class:`HarnessDied` with it, and the ``ros`` fixture
+    fails the test during which it died (instead of letting later tests time out).
+    """
 
     def __init__(self, name: str = "test_harness") -> None:
         import rclpy
@@ -244,33 +265,82 @@ class RosHarness:
         self.node = rclpy.create_node(name, context=self.context)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
+        self.died: BaseException | None = None
+        self.died_in: str | None = None  # the test during which it died (set by the pytest hook)
+        self._closing = False
         self._thread = threading.Thread(target=self._spin, name="harness-spin", daemon=True)
         self._thread.start()
 
     def _spin(self) -> None:
-        from rclpy.executors import ExternalShutdownException
+        from rclpy.executors import ExternalShutdownException, ShutdownException
 
-        with contextlib.suppress(ExternalShutdownException):
+        try:
             self.executor.spin()
+        except (ExternalShutdownException, ShutdownException):
+            pass
+        except BaseException as exc:  # noqa: BLE001 - kept and raised in the test thread
+            self.died = exc
+        if not self._closing and self.died is None:
+            self.died = RuntimeError("the harness executor stopped spinning")
+
+    def check(self) -> None:
+        """Raise :class:`HarnessDied` if the executor thread has died."""
+        if self.died is not None:
+            during = f" during {self.died_in}" if self.died_in else ""
+            raise HarnessDied(
+                f"the harness executor thread died{during}: {type(self.died).__name__}: {self.died}"
+            ) from self.died
 
     def close(self) -> None:
         import rclpy
 
+        self._closing = True
         self.executor.shutdown(timeout_sec=2.0)
         self._thread.join(timeout=5.0)
         self.node.destroy_node()
         if self.context.ok():
             rclpy.shutdown(context=self.context)
 
+    # ---- running on the executor thread
+
+    def on_executor(self, fn: Callable[[], Any], timeout: float = DEFAULT_TIMEOUT_S) -> Any:
+        """Run ``fn()`` on the executor thread (between two waits) and return its result."""
+        self.check()
+        if threading.current_thread() is self._thread:
+            return fn()
+        task = self.executor.create_task(fn)
+        return self._wait_task(task, timeout, "the executor did not run the call")
+
+    def in_executor(self, make_future: Callable[[], Any], timeout: float = DEFAULT_TIMEOUT_S) -> Any:
+        """Run ``await make_future()`` as a task of the harness's executor; return its result.
+
+        For action clients: rclpy 7.1's ``ActionClient.send_goal_async`` sends a request before it
+        registers it, so when called from the test thread the executor thread can take the response
+        in between and drop it ("Ignoring unexpected goal response").  From the executor's own thread
+        that cannot happen.
+        """
+        self.check()
+
+        async def run() -> Any:
+            return await make_future()
+
+        return self._wait_task(self.executor.create_task(run), timeout, "no answer")
+
+    def _wait_task(self, task: Any, timeout: float, what: str) -> Any:
+        done = threading.Event()
+        task.add_done_callback(lambda _t: done.set())
+        self.executor.wake()
+        deadline = time.monotonic() + timeout
+        while not done.wait(min(0.1, max(deadline - time.monotonic(), 0.0))):
+            self.check()
+            if time.monotonic() >= deadline:
+                raise TimeoutError(f"{what} within {timeout:.1f} s")
+        return task.result()
+
     # ---- waiting
 
-    @staticmethod
-    def wait_until(predicate: Callable[[], bool], timeout: float, what: str, poll_s: float = 0.02) -> None:
-        deadline = time.monotonic() + timeout
-        while not predicate():
-            if time.monotonic() > deadline:
-                raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
-            time.sleep(poll_s)
+    def wait_until(self, predicate: Callable[[], bool], timeout: float, what: str, poll_s: float = 0.02) -> None:
+        wait_until(predicate, timeout, what, poll_s, self.check)
 
     def wait_for_publishers(self, topic: str, count: int = 1, timeout: float = DEFAULT_TIMEOUT_S) -> None:
         self.wait_until(
@@ -289,54 +359,80 @@ class RosHarness:
             f"node {name}",
         )
 
-    # ---- endpoints
+    # ---- endpoints (all made and destroyed on the executor thread)
 
     def subscribe(self, msg_type: Any, topic: str, qos: Any = 10) -> MessageBuffer:
-        buf = MessageBuffer()
-        buf.subscription = self.node.create_subscription(msg_type, topic, buf, qos)
+        buf = MessageBuffer(self.check)
+        buf.subscription = self.on_executor(lambda: self.node.create_subscription(msg_type, topic, buf, qos))
         return buf
 
     def unsubscribe(self, buf: MessageBuffer) -> None:
         """Drop a subscription made by :meth:`subscribe` (the harness node lives for the session)."""
-        self.node.destroy_subscription(buf.subscription)
+        self.destroy(buf.subscription)
 
     def publisher(self, msg_type: Any, topic: str, qos: Any = 10) -> Any:
-        return self.node.create_publisher(msg_type, topic, qos)
+        return self.on_executor(lambda: self.node.create_publisher(msg_type, topic, qos))
 
-    def in_executor(self, make_future: Callable[[], Any], timeout: float = DEFAULT_TIMEOUT_S) -> Any:
-        """Run ``await make_future()`` as a task of the harness's executor; return its result.
+    def client(self, srv_type: Any, name: str) -> Any:
+        return self.on_executor(lambda: self.node.create_client(srv_type, name))
 
-        For action clients: rclpy 7.1's ``ActionClient.send_goal_async`` sends a request before it
-        registers it, so when called from the test thread the executor thread can take the response
-        in between and drop it ("Ignoring unexpected goal response").  From the executor's own thread
-        that cannot happen.
-        """
+    def action_client(self, action_type: Any, name: str) -> Any:
+        from rclpy.action import ActionClient
 
-        async def run() -> Any:
-            return await make_future()
+        return self.on_executor(lambda: ActionClient(self.node, action_type, name))
 
-        task = self.executor.create_task(run)
-        done = threading.Event()
-        task.add_done_callback(lambda _t: done.set())
-        self.executor.wake()
-        if not done.wait(timeout):
-            raise TimeoutError(f"no answer within {timeout:.1f} s")
-        return task.result()
+    def destroy(self, entity: Any) -> None:
+        """Destroy a subscription, publisher, client or action client of the harness node."""
+        from rclpy.action import ActionClient
+        from rclpy.client import Client
+        from rclpy.publisher import Publisher
+        from rclpy.subscription import Subscription
+
+        def run() -> None:
+            if isinstance(entity, ActionClient):
+                entity.destroy()
+            elif isinstance(entity, Subscription):
+                self.node.destroy_subscription(entity)
+            elif isinstance(entity, Publisher):
+                self.node.destroy_publisher(entity)
+            elif isinstance(entity, Client):
+                self.node.destroy_client(entity)
+            else:
+                raise TypeError(f"RosHarness.destroy: cannot destroy a {type(entity).__name__}")
+
+        self.on_executor(run)
 
     def call(self, srv_type: Any, name: str, request: Any, timeout: float = DEFAULT_TIMEOUT_S) -> Any:
         """Call a service (waiting for it first) and return the response."""
-        client = self.node.create_client(srv_type, name)
+        client = self.client(srv_type, name)
         try:
             if not client.wait_for_service(timeout_sec=timeout):
+                self.check()
                 raise TimeoutError(f"service {name} not available after {timeout:.1f} s")
             future = client.call_async(request)
             done = threading.Event()
             future.add_done_callback(lambda _f: done.set())
-            if not done.wait(timeout):
-                raise TimeoutError(f"service {name} did not answer within {timeout:.1f} s")
+            deadline = time.monotonic() + timeout
+            while not done.wait(min(0.1, max(deadline - time.monotonic(), 0.0))):
+                self.check()
+                if time.monotonic() >= deadline:
+                    raise TimeoutError(f"service {name} did not answer within {timeout:.1f} s")
             return future.result()
         finally:
-            self.node.destroy_client(client)
+            if self.died is None:
+                self.destroy(client)
+
+
+def wait_until(predicate: Callable[[], bool], timeout: float, what: str, poll_s: float = 0.02,
+               check: Callable[[], None] | None = None) -> None:
+    """Poll ``predicate`` until it is true; TimeoutError naming ``what`` after ``timeout`` seconds."""
+    deadline = time.monotonic() + timeout
+    while not predicate():
+        if check is not None:
+            check()
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"timed out after {timeout:.1f} s waiting for {what}")
+        time.sleep(poll_s)
 
 
 # --------------------------------------------------------------------------- fixtures
@@ -374,6 +470,22 @@ def ros(ros_domain: int) -> Iterator[RosHarness]:
         yield harness
     finally:
         harness.close()
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_call(item: pytest.Item) -> Iterator[None]:
+    """Fail the test during which the ``ros`` harness's executor thread died (later tests then raise
+    :class:`HarnessDied` at their first use of it instead of timing out)."""
+    try:
+        return (yield)
+    finally:
+        harness = getattr(item, "funcargs", {}).get("ros")
+        if isinstance(harness, RosHarness) and harness.died is not None and harness.died_in is None:
+            harness.died_in = item.nodeid
+            raise HarnessDied(
+                f"the ROS harness's executor thread died during this test: {type(harness.died).__name__}: "
+                f"{harness.died}"
+            ) from harness.died
 
 
 @pytest.fixture(scope="session", autouse=True)

@@ -6,6 +6,12 @@ OMPL's Python API (2.0, nanobind): ``si.setStateValidityChecker(callable)``, ``o
 Python and set with ``si.setMotionValidator``; ``ou.RNG.setSeed`` seeds every OMPL random generator created after
 it, which is what makes a request deterministic (planner, samplers and simplifier are created per request).
 The simplifier is run with step limits, not a time limit, so its result does not depend on the machine's speed.
+
+No reference cycle may pass through OMPL: a callback or a Python ``MotionValidator`` held by a
+``SpaceInformation`` must not refer (through a closure, ``self`` or its class) back to that
+``SpaceInformation``. Python's garbage collector cannot see references held on the C++ side, so such a cycle
+is never freed, and nanobind reports every object in it as leaked when the interpreter exits. Callbacks here
+capture only the collision checker and plain numbers; the validator class is defined once, at module level.
 """
 
 from __future__ import annotations
@@ -16,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 
 _OMPL = None
+_MOTION_VALIDATOR = None
 
 
 def ompl_modules():
@@ -29,6 +36,27 @@ def ompl_modules():
         ou.setLogLevel(ou.LOG_NONE)  # "Random number generation already started" is expected on re-seeding
         _OMPL = (ob, og, ou)
     return _OMPL
+
+
+def motion_validator(si, check):
+    """An ``ob.MotionValidator`` for ``si`` whose ``checkMotion(s1, s2)`` is ``check(s1, s2)``.
+
+    The class is made once (OMPL is imported lazily); its instances hold only ``check``, so ``si`` holding
+    the validator makes no cycle (see the module docstring)."""
+    global _MOTION_VALIDATOR
+    if _MOTION_VALIDATOR is None:
+        ob, _, _ = ompl_modules()
+
+        class CallbackMotionValidator(ob.MotionValidator):
+            def __init__(self, si, check) -> None:
+                super().__init__(si)
+                self._check = check
+
+            def checkMotion(self, s1, s2) -> bool:
+                return self._check(s1, s2)
+
+        _MOTION_VALIDATOR = CallbackMotionValidator
+    return _MOTION_VALIDATOR(si, check)
 
 
 def seed_ompl(seed: int) -> None:
@@ -78,7 +106,9 @@ class OmplSetup:
             self.space.setSubspaceWeight(1, float(rotation_weight))
         self.si = ob.SpaceInformation(self.space)
         self.si.setStateValidityChecker(lambda s: validator.state_valid(state_to_pose(s)))
-        self._motion_validator = _make_motion_validator(ob, self.si, validator)
+        self._motion_validator = motion_validator(
+            self.si, lambda s1, s2: validator.check(state_to_pose(s1), state_to_pose(s2))
+        )
         self.si.setMotionValidator(self._motion_validator)
         self.si.setup()
         self.range_m = float(range_m)
@@ -142,12 +172,12 @@ class GeodesicSetup:
                  range_m: float = 0.0) -> None:
         ob, _og, _ = ompl_modules()
         from contact_planner.core.geometry import rotation_angle
-        from contact_planner.core.kernels import pose_on_geodesic
 
-        self._pose_on_geodesic = pose_on_geodesic
         self.start, self.goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
         theta = float(rotation_angle(self.start[3:], self.goal[3:]))
         self.span = max(radius_m * theta, 1e-9)
+        to_pose = self._pose_map(self.start, self.goal, self.span)  # holds no reference to self (no cycle)
+        self.to_pose = to_pose
         self.space = ob.RealVectorStateSpace(4)
         bounds = ob.RealVectorBounds(4)
         for i in range(3):
@@ -157,27 +187,22 @@ class GeodesicSetup:
         bounds.setHigh(3, self.span)
         self.space.setBounds(bounds)
         self.si = ob.SpaceInformation(self.space)
-        self.si.setStateValidityChecker(lambda s: validator.state_valid(self.to_pose(s)))
-
-        def check(s1, s2) -> bool:
-            return validator.check(self.to_pose(s1), self.to_pose(s2))
-
-        class _Validator(ob.MotionValidator):
-            def __init__(self) -> None:
-                super().__init__(self_si)
-
-            def checkMotion(self, s1, s2) -> bool:
-                return check(s1, s2)
-
-        self_si = self.si
-        self._motion_validator = _Validator()
+        self.si.setStateValidityChecker(lambda s: validator.state_valid(to_pose(s)))
+        self._motion_validator = motion_validator(self.si, lambda s1, s2: validator.check(to_pose(s1), to_pose(s2)))
         self.si.setMotionValidator(self._motion_validator)
         self.si.setup()
         self.range_m = float(range_m)
         self._keep = [bounds]
 
-    def to_pose(self, state) -> np.ndarray:
-        return self._pose_on_geodesic(self.start, self.goal, state[3] / self.span, state[0], state[1], state[2])
+    @staticmethod
+    def _pose_map(start: np.ndarray, goal: np.ndarray, span: float):
+        """``state -> pose (7,)``: position from the state, orientation on the start → goal geodesic."""
+        from contact_planner.core.kernels import pose_on_geodesic
+
+        def to_pose(state) -> np.ndarray:
+            return pose_on_geodesic(start, goal, state[3] / span, state[0], state[1], state[2])
+
+        return to_pose
 
     def solve(self, time_s: float) -> tuple[np.ndarray | None, float]:
         ob, og, _ = ompl_modules()
@@ -199,14 +224,3 @@ class GeodesicSetup:
         poses = np.array([self.to_pose(st) for st in ss.getSolutionPath().getStates()])
         poses[0], poses[-1] = self.start, self.goal
         return poses, elapsed
-
-
-def _make_motion_validator(ob, si, validator):
-    class _Validator(ob.MotionValidator):
-        def __init__(self) -> None:
-            super().__init__(si)
-
-        def checkMotion(self, s1, s2) -> bool:
-            return validator.check(state_to_pose(s1), state_to_pose(s2))
-
-    return _Validator()
