@@ -16,6 +16,7 @@ EXECUTABLES = {"contact_common": ["contact_bag", "contact_launch"], "contact_per
 
 
 @pytest.mark.slow
+@pytest.mark.timeout(900)  # the whole budget of its two steps (build 600 s, run 300 s), not the suite's 300 s
 def test_colcon_workspace_build_and_ros2_run_layout(tmp_path):
     build = subprocess.run(
         ["bash", str(ROOT / "tools/colcon_build.sh"), "--build-base", str(tmp_path / "build"),

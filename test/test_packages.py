@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata as md
+import itertools
 import os
 import pkgutil
 import signal
@@ -87,17 +88,20 @@ def test_help(ep):
     assert "Traceback" not in result.stderr
 
 
+_LAUNCHES = itertools.count()
+
+
 @pytest.mark.dds
 @pytest.mark.parametrize("ep", node_scripts(), ids=lambda ep: ep.name)
 def test_node_starts_and_stops_cleanly(ep, ros, launch):
     interface = importlib.import_module(ep.module).INTERFACE
     assert interface.executable == ep.name
-    # A node of the same name from an earlier test may linger in the graph for a moment; seeing it
+    # A name of its own: a node of the default name from an earlier test can stay in the DDS graph
+    # until its participant's lease runs out (20 s when its goodbye was lost), and seeing that one
     # would send SIGINT before this process has even installed its handlers.
-    ros.wait_until(lambda: interface.node_name not in {n for n, _ in ros.node.get_node_names_and_namespaces()},
-                   20, f"the earlier {interface.node_name} node to leave the graph")
-    proc = launch(ep.name)
-    ros.wait_for_node(interface.node_name, timeout=20)
+    name = f"{interface.node_name}_{os.getpid()}_{next(_LAUNCHES)}"
+    proc = launch(ep.name, node_name=name)
+    ros.wait_for_node(name, timeout=20)
     proc.send(signal.SIGINT)
     assert proc.wait(15) == 0, proc.output()
     assert "Traceback" not in proc.output()
