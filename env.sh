@@ -8,6 +8,9 @@
 #                                    matching the range (a profile you set yourself is kept)
 #   RMW_IMPLEMENTATION               rmw_fastrtps_cpp (the only rmw available as wheels)
 #   LD_LIBRARY_PATH, AMENT_PREFIX_PATH  the ROS libraries and ament index inside the venv
+#   ROS_PYTHON_CHECK_FIELDS          kept if set, else 1: a message field assigned a value of the wrong
+#                                    type raises at once (without it, `pose.orientation.w = 1` or a
+#                                    numpy float32 in a float64 field is sent as garbage, silently)
 # After this every node starts by name, e.g. `sim_node --help`, `contact_launch config/graphs/demo.yaml`.
 
 if [ -n "${BASH_SOURCE:-}" ]; then
@@ -57,3 +60,4 @@ case "${FASTRTPS_DEFAULT_PROFILES_FILE:-$CONTACT_ROOT/config/dds/}" in
 esac
 export FASTRTPS_DEFAULT_PROFILES_FILE
 export FASTDDS_DEFAULT_PROFILES_FILE="$FASTRTPS_DEFAULT_PROFILES_FILE"
+export ROS_PYTHON_CHECK_FIELDS="${ROS_PYTHON_CHECK_FIELDS:-1}"

@@ -1,11 +1,12 @@
 """The test harness itself: isolation, cross-process matching, clean teardown."""
 
 import os
+import subprocess
 import sys
 
 import pytest
 
-from contact_common.testing import claim_domain_id, fastdds_shm_files
+from contact_common.testing import claim_domain_id, fastdds_shm_files, repo_root
 
 TALKER = """
 import rclpy, signal, sys
@@ -63,8 +64,10 @@ def test_sigkilled_participant_leaves_no_shm_after_cleanup(ros, launch):
     proc.wait(10)
     orphaned = set(fastdds_shm_files()) - existing
     assert orphaned, "a SIGKILLed Fast DDS participant is expected to leave shared-memory files"
-    removed = set(remove_stale_shm_files())
-    assert removed & orphaned, "none of the killed process's files were removed"
+    remove_stale_shm_files()
+    # Which call removed them does not matter (another test session's cleanup may run at the same
+    # moment): what must hold is that none of the killed process's files is left unless in use.
+    assert orphaned - set(fastdds_shm_files()), "none of the killed process's files were removed"
     # What is left of them is still mapped by a live participant (this test process opens
     # the port segments of its peers); the session-end cleanup takes those.
     in_use = _paths_in_use()
@@ -154,3 +157,14 @@ def test_the_test_during_which_the_harness_died_fails(pytester):
     result.assert_outcomes(failed=2)
     result.stdout.fnmatch_lines(["*HarnessDied: the ROS harness's executor thread died during this test*"])
     result.stdout.fnmatch_lines(["*HarnessDied: the harness executor thread died during *test_kills_it*"])
+
+
+def test_wrongly_typed_message_fields_fail_loudly(ros_env):
+    # Unchecked, this rclpy serialises an int in a float64 field as garbage (w = 1 arrives as 5e-324).
+    code = "from geometry_msgs.msg import Quaternion\nq = Quaternion()\nq.w = 1\n"
+    checked = subprocess.run([sys.executable, "-c", code], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert checked.returncode != 0 and "AssertionError" in checked.stderr
+    sourced = subprocess.run(["bash", "-c", f". {repo_root()}/env.sh && echo $ROS_PYTHON_CHECK_FIELDS"],
+                             env={k: v for k, v in os.environ.items() if k != "ROS_PYTHON_CHECK_FIELDS"},
+                             capture_output=True, text=True, timeout=60)
+    assert sourced.stdout.strip() == "1"

@@ -80,6 +80,7 @@ def isolated_env(domain_id: int, base: Mapping[str, str] | None = None) -> dict[
     env["FASTRTPS_DEFAULT_PROFILES_FILE"] = str(profile)
     env["FASTDDS_DEFAULT_PROFILES_FILE"] = str(profile)
     env["PYTHONUNBUFFERED"] = "1"
+    env["ROS_PYTHON_CHECK_FIELDS"] = "1"  # a wrongly typed message field fails loudly (see env.sh)
     env.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
     return env
 
@@ -442,7 +443,7 @@ def wait_until(predicate: Callable[[], bool], timeout: float, what: str, poll_s:
 def ros_domain() -> Iterator[int]:
     """This session's ROS domain id; also exported to ``os.environ`` for in-process rclpy."""
     domain, lock = claim_domain_id()
-    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE",
+    saved = {k: os.environ.get(k) for k in ("ROS_DOMAIN_ID", "ROS_AUTOMATIC_DISCOVERY_RANGE", "ROS_PYTHON_CHECK_FIELDS",
                                             "FASTRTPS_DEFAULT_PROFILES_FILE", "FASTDDS_DEFAULT_PROFILES_FILE")}
     os.environ.update({k: v for k, v in isolated_env(domain).items() if k in saved})
     try:
