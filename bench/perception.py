@@ -56,8 +56,8 @@ def main() -> int:
     from contact_perception.core.geometric import GeometricBackend
     from contact_perception.core.pipeline import Perception
     from contact_perception.messages import frame_from_messages, object_cloud_array
-    from contact_perception.simdata import OPTICAL_FRAME, SimCamera, object_truth
     from sim_bridge.core.camera import depth_to_millimetres
+    from sim_bridge.testing.simdata import OPTICAL_FRAME, SimCamera, object_truth
 
     sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
     from perception_accuracy import geometric_prompts

@@ -1,7 +1,7 @@
 #!/usr/bin/env python3
 """Accuracy of contact_perception's object clouds on the simulated kitchen and tabletop scenes.
 
-For each scene (seeded, rendered at 640x480 from the view in ``contact_perception.simdata.VIEWS``), each backend
+For each scene (seeded, rendered at 640x480 from the view in ``sim_bridge.testing.simdata.VIEWS``), each backend
 (``ground_truth``, ``geometric``) and depth noise off and on (``--noise``, std at 1 m, growing with depth squared
 as ``sim_node``'s ``depth_noise_std_m``), every *visible object of at least 4 cm* is asked for by a prompt and
 its cloud compared with the simulator's ground truth:
@@ -76,7 +76,7 @@ def geometric_prompts(truths, rgb) -> dict[str, str]:
 
 
 def evaluate(sim, frame_gt, frame, truths, backend_name: str, perception) -> list[dict]:
-    from contact_perception.simdata import Box, box_iou
+    from sim_bridge.testing.simdata import Box, box_iou
 
     rows = []
     if backend_name == "ground_truth":
@@ -122,7 +122,7 @@ def evaluate(sim, frame_gt, frame, truths, backend_name: str, perception) -> lis
 
 
 def evaluate_parts(sim, frame_gt, frame, perception) -> list[dict]:
-    from contact_perception.simdata import Box, box_iou, object_truth
+    from sim_bridge.testing.simdata import Box, box_iou, object_truth
 
     result = perception.run(frame, list(PARTS))
     by_prompt = {o.prompt: o for o in result.objects}
@@ -175,7 +175,7 @@ def main() -> int:
     from contact_perception.core.geometric import GeometricBackend
     from contact_perception.core.ground_truth import GroundTruthBackend
     from contact_perception.core.pipeline import Perception
-    from contact_perception.simdata import SimCamera, object_truth
+    from sim_bridge.testing.simdata import SimCamera, object_truth
 
     summary: dict = {"bench": "perception_accuracy", "targets": {"centroid_err_cm": 1.0, "iou": IOU_MIN},
                      "runs": []}

@@ -1,7 +1,7 @@
 """Object planner benchmark: a seeded scene suite, the planner against a plain OMPL + python-fcl baseline and a
 pure-Python RRT-Connect, in one run. Prints a table, then one JSON line.
 
-Suite (``contact_planner.core.scenes``): wall, shelf slot, microwave, cluttered table (20 random obstacles),
+Suite (``contact_planner.benchmarks.scenes``): wall, shelf slot, microwave, cluttered table (20 random obstacles),
 narrow passage; objects box, cylinder, mug (2048 points); scenes 20k-100k points; ``--trials`` seeds each.
 
 Per scene: success within the budget (default 1 s), median / p95 planning time (the whole request: validation,
@@ -15,7 +15,7 @@ plain query that answers the margin question.) Its time includes building the BV
 
 pyroboplan is not used: ``pip install pyroboplan`` (1.3.1) would downgrade pin 4.1.0 to 4.0.0 and pull in drake
 and Mosek, which the pinned environment cannot take. The pure-Python comparison is
-``contact_planner.core.rrt_connect.PythonRRTConnect`` (a textbook RRT-Connect written for this project) with the
+``contact_planner.benchmarks.rrt_connect.PythonRRTConnect`` (a textbook RRT-Connect written for this project) with the
 planner's own collision checker and motion validator, on the wall scene.
 
     python bench/planner.py [--trials 4] [--budget 1.0] [--baseline-budget 3.0] [--seed 0]
@@ -181,10 +181,10 @@ def main(argv=None) -> int:
 
     quiet_ompl()
     from contact_common.errors import ContactError, code_name
+    from contact_planner.benchmarks.rrt_connect import PythonRRTConnect
+    from contact_planner.benchmarks.scenes import OBJECTS, make_problem
     from contact_planner.core.motion import ClearanceMotionValidator
     from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
-    from contact_planner.core.rrt_connect import PythonRRTConnect
-    from contact_planner.core.scenes import OBJECTS, make_problem
     from contact_planner.core.validation import validate
 
     scenes = args.scenes.split(",")

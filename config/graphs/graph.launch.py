@@ -1,7 +1,7 @@
 """Generic ros2 launch file: start any graph YAML of this project on a real ROS install.
 
-    ros2 launch config/graphs/graph.launch.py graph:=config/graphs/example_talker.yaml
-    ros2 launch config/graphs/graph.launch.py graph:=example_talker.yaml params:="talker.rate_hz:=5.0"
+    ros2 launch config/graphs/graph.launch.py graph:=config/graphs/sim_cell.yaml
+    ros2 launch config/graphs/graph.launch.py graph:=sim_cell.yaml params:="sim.seed:=3"
 
 The nodes are built at launch time from the YAML by contact_common's own loader
 (``contact_common.bringup.load_graph``, the one ``contact_launch`` uses), so the YAML stays the

@@ -19,7 +19,7 @@ from contact_common.node import parameter_text
 from contact_common.testing import repo_root, wait_until
 
 ROOT = repo_root()
-EXAMPLE = ROOT / "config" / "graphs" / "example_talker.yaml"
+EXAMPLE = ROOT / "test" / "contact_common" / "fixtures" / "example_talker.yaml"
 GENERIC_LAUNCH = ROOT / "config" / "graphs" / "graph.launch.py"
 TALKER = ROOT / "test" / "contact_common" / "fixtures" / "talker_node.py"
 TALKER_PARAMS = ROOT / "test" / "contact_common" / "fixtures" / "talker.params.yaml"
@@ -380,9 +380,9 @@ def test_generated_launch_file_matches_the_yaml(fake_launch_api):
     raw = yaml.safe_load(EXAMPLE.read_text())
     graph = load_graph(EXAMPLE, ["talker.exit_after:=3"])
     # Written into config/graphs: the paths inside the repository become relative to the file.
-    source = generate_launch_source(graph, relative_to=EXAMPLE.parent)
+    source = generate_launch_source(graph, relative_to=GENERIC_LAUNCH.parent)
     assert "os.path.join(HERE, '../../test/contact_common/fixtures/talker_node.py')" in source
-    description = _run_generated(source, EXAMPLE.parent / "example_talker.launch.py")
+    description = _run_generated(source, GENERIC_LAUNCH.parent / "example_talker.launch.py")
     nodes = description.entities
     assert all(isinstance(n, fake_launch_api.Node) for n in nodes)
     assert _shutdown_reasons(nodes) == ["required node 'talker' exited", None]
@@ -426,8 +426,9 @@ def test_generic_launch_file_builds_the_same_nodes_from_the_yaml(fake_launch_api
     declared = {e.name for e in description.entities if isinstance(e, fake_launch_api.DeclareLaunchArgument)}
     assert declared == {"graph", "params"}
     (opaque,) = [e for e in description.entities if isinstance(e, fake_launch_api.OpaqueFunction)]
-    # A bare file name is found beside graph.launch.py.
-    context = types.SimpleNamespace(launch_configurations={"graph": EXAMPLE.name, "params": "talker.exit_after:=3"})
+    # A bare file name is found beside graph.launch.py; any other path is taken as it is.
+    assert namespace["_graph_file"]("demo.yaml") == str(GENERIC_LAUNCH.parent / "demo.yaml")
+    context = types.SimpleNamespace(launch_configurations={"graph": str(EXAMPLE), "params": "talker.exit_after:=3"})
     at_launch = opaque.function(context)
     graph = load_graph(EXAMPLE, ["talker.exit_after:=3"])
     generated = _run_generated(generate_launch_source(graph), Path("/nowhere/x.launch.py")).entities

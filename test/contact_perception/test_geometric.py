@@ -17,7 +17,7 @@ table: {size_m: [0.8, 1.2], height_m: 0.75}
 
 
 def render(scene: str, noise: float = 0.0, view=None, size=(320, 240)):
-    from contact_perception.simdata import SimCamera
+    from sim_bridge.testing.simdata import SimCamera
 
     with SimCamera(scene, width=size[0], height=size[1], view=view) as sim:
         f = sim.render(noise, np.random.default_rng(0))

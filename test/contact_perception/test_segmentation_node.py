@@ -1,6 +1,6 @@
 """segmentation_node across processes, driven by replaying bags recorded in the simulator's topic layout.
 
-The bags are rendered here with the simulator core (``contact_perception.simdata``: exactly what ``sim_node``
+The bags are rendered here with the simulator core (``sim_bridge.testing.simdata``: exactly what ``sim_node``
 publishes: RealSense topics, ``camera/segmentation``, the latched ``sim/segmentation_table`` and
 ``/tf_static``) and replayed with ``contact_bag play`` into the node.  Bad input — mismatched image sizes,
 missing camera info, all-invalid depth, an unknown prompt, an empty scene — must each give a clear error or an
@@ -37,7 +37,7 @@ def _visible_centroid(sim, frame, ids) -> np.ndarray:
 @pytest.fixture(scope="module")
 def bags(tmp_path_factory) -> dict:
     """Every bag of the module, and the ground-truth centroids the checks need."""
-    from contact_perception.simdata import SimCamera, render_frames, write_bag
+    from sim_bridge.testing.simdata import SimCamera, render_frames, write_bag
 
     root = tmp_path_factory.mktemp("bags")
     out: dict = {}

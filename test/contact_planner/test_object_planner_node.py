@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 
 from contact_common.errors import error_code
-from contact_planner.core.scenes import make_problem
+from contact_planner.benchmarks.scenes import make_problem
 
 pytestmark = pytest.mark.dds
 

@@ -10,6 +10,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from contact_common.errors import ContactError, error_code
+from contact_planner.benchmarks.rrt_connect import PythonRRTConnect
+from contact_planner.benchmarks.scenes import make_problem, object_cloud
 from contact_planner.core.collision import (
     FclCollisionChecker,
     ObjectModel,
@@ -27,8 +29,6 @@ from contact_planner.core.geometry import (
 from contact_planner.core.motion import SampledMotionValidator
 from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
 from contact_planner.core.repair import repair_waypoint
-from contact_planner.core.rrt_connect import PythonRRTConnect
-from contact_planner.core.scenes import make_problem, object_cloud
 from contact_planner.core.timing import MotionLimits, limit_ratios, time_parameterize
 from contact_planner.core.validation import PlanningProblem, validate
 
@@ -443,7 +443,7 @@ def test_planning_leaves_no_ompl_objects_behind_at_exit():
 
     code = (
         "from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig\n"
-        "from contact_planner.core.scenes import make_problem\n"
+        "from contact_planner.benchmarks.scenes import make_problem\n"
         "from contact_planner.core.validation import PlanningProblem\n"
         "for scene in ('wall', 'passage'):\n"
         "    p = make_problem(scene, 'box', seed=3)\n"

@@ -227,9 +227,9 @@ def test_flexiv_backend_refuses_a_description_with_other_joints(rdk):
 @pytest.fixture
 def leap():
     from contact_common.testing import repo_root
-    from hand_controller.drivers.dxl_emulator import EmulatedBus
     from hand_controller.drivers.dynamixel_hand import DynamixelHand, HandConfig
     from hand_controller.drivers.leap_backend import LeapHandBackend
+    from hand_controller.testing.dxl_emulator import EmulatedBus
 
     config = HandConfig.from_yaml(repo_root() / "config" / "hands" / "leap_hand_dynamixel.yaml")
     # Slack for the emulator thread of this process on a loaded machine (see test_driver_node.py).
@@ -259,7 +259,7 @@ def read_fails(backend) -> bool:
 
 
 def test_leap_read_is_served_by_the_poll_thread(leap):
-    from hand_controller.drivers.dxl_emulator import INST_SYNC_READ
+    from hand_controller.testing.dxl_emulator import INST_SYNC_READ
 
     bus, backend = leap
     start = backend.polls
@@ -292,8 +292,8 @@ def test_leap_command_writes_goal_positions_by_name(leap):
 
 
 def test_leap_silent_bus_latches_until_recover_reconnects(leap):
-    from hand_controller.drivers.dxl_emulator import INST_PING
     from hand_controller.drivers.dynamixel_hand import HandBusError
+    from hand_controller.testing.dxl_emulator import INST_PING
 
     bus, backend = leap
     bus.disconnect("silent")
@@ -316,8 +316,8 @@ def test_leap_silent_bus_latches_until_recover_reconnects(leap):
 
 
 def test_leap_corruption_retried_or_latched_without_reconnect(leap):
-    from hand_controller.drivers.dxl_emulator import INST_PING
     from hand_controller.drivers.dynamixel_hand import HandBusError
+    from hand_controller.testing.dxl_emulator import INST_PING
 
     bus, backend = leap
     bus.corrupt_next(1)

@@ -114,8 +114,8 @@ class Driver:
 @pytest.fixture(scope="module")
 def leap(request, tmp_path_factory):
     """An emulated LEAP bus (shuffled motor IDs) and a driver_node on it, for the LEAP tests in order."""
-    from hand_controller.drivers.dxl_emulator import EmulatedBus
     from hand_controller.drivers.dynamixel_hand import HandConfig
+    from hand_controller.testing.dxl_emulator import EmulatedBus
 
     ros = request.getfixturevalue("ros")
     launch = request.getfixturevalue("launch_module")

@@ -23,7 +23,14 @@ from contact_description.paths import urdf_path
 from hypothesis import given
 from hypothesis import strategies as st
 
-from hand_controller.drivers.dxl_emulator import (
+from hand_controller.drivers.dynamixel_hand import (
+    RAD_PER_TICK,
+    DynamixelHand,
+    HandBusError,
+    HandConfig,
+    HandHardwareError,
+)
+from hand_controller.testing.dxl_emulator import (
     ERR_ACCESS,
     HW_OVERLOAD,
     INST_PING,
@@ -38,13 +45,6 @@ from hand_controller.drivers.dxl_emulator import (
     status_packet,
     stuff,
     unstuff,
-)
-from hand_controller.drivers.dynamixel_hand import (
-    RAD_PER_TICK,
-    DynamixelHand,
-    HandBusError,
-    HandConfig,
-    HandHardwareError,
 )
 
 ROOT = Path(__file__).resolve().parents[2]

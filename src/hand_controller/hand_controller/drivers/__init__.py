@@ -1,1 +1,1 @@
-"""Real-robot drivers (ROS-free): the LEAP Hand's Dynamixel bus and an emulated bus to test it against."""
+"""Real-robot drivers (ROS-free): the LEAP Hand's Dynamixel bus, Flexiv RDK and the MOVO bridge."""
