@@ -889,10 +889,6 @@ class QueuedBagWriter:
             raise BagError(self._open_error)
         return self
 
-    @property
-    def backlog(self) -> int:
-        return self._queue.qsize()
-
     def add_topic(self, topic: str, msgtype: str, offered_qos: Sequence[Qos] = ()) -> None:
         definition = message_definition(self.writer.typestore, msgtype)
         self._topics.add(topic)

@@ -120,13 +120,6 @@ def root_link(robot: ET.Element) -> str:
     return roots[0]
 
 
-def joint_origin(joint: ET.Element) -> tuple[Vec3, Vec3]:
-    origin = joint.find("origin")
-    if origin is None:
-        return (0.0, 0.0, 0.0), (0.0, 0.0, 0.0)
-    return _floats(origin.get("xyz", "0 0 0")), _floats(origin.get("rpy", "0 0 0"))
-
-
 def _floats(text: str) -> Vec3:
     values = tuple(float(v) for v in text.split())
     if len(values) != 3:

@@ -388,7 +388,6 @@ _FAMILIES: dict[str, tuple[Callable[[np.random.Generator], dict], Callable[[dict
     "drawer_front": (_p_drawer_front, _b_drawer_front),
 }
 FAMILIES: tuple[str, ...] = tuple(_FAMILIES)
-ARTICULATED_PART_FAMILIES = ("door_panel", "knob", "drawer_front")
 
 
 # ----------------------------------------------------------------------------------------------- meshes

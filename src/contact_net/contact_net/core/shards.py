@@ -53,7 +53,6 @@ import json
 import os
 import tempfile
 from collections.abc import Callable, Iterable, Iterator, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
@@ -435,12 +434,3 @@ class DeriveCache:
         atomic_write(path, data)
         return DerivedShard(path)
 
-
-@dataclass(frozen=True)
-class ShardRef:
-    """A shard of a dataset, by directory and name (what the loader hands to its workers)."""
-
-    dataset_dir: str
-    name: str
-    kind: str
-    count: int

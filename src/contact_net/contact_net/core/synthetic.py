@@ -28,12 +28,6 @@ def box_cloud(half_extents: np.ndarray, n: int, rng: np.random.Generator) -> tup
     return pts.astype(np.float32), normals.astype(np.float32)
 
 
-def gaussian_heatmap(points: np.ndarray, contacts: np.ndarray, sigma: float) -> np.ndarray:
-    """Max over contacts of exp(-½ (d/σ)²), d the Euclidean distance (a stand-in for geodesic distance)."""
-    d = np.linalg.norm(points[:, None, :] - points[contacts][None, :, :], axis=-1)
-    return np.exp(-0.5 * (d / sigma) ** 2).max(axis=1).astype(np.float32)
-
-
 def force_map(heat_per_contact: np.ndarray, forces: np.ndarray) -> np.ndarray:
     """REFERENCE.md §2.6: each contact's force weighted by its own kernel (later contacts overwrite), max norm 1."""
     n = heat_per_contact.shape[0]

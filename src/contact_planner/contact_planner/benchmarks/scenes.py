@@ -26,7 +26,6 @@ OBJECTS = ("box", "cylinder", "mug")
 SCENES = ("wall", "shelf", "microwave", "table", "passage")
 SCENE_POINTS = {"wall": 20_000, "shelf": 40_000, "microwave": 60_000, "table": 100_000, "passage": 30_000}
 BOX_SIZE = np.array([0.10, 0.06, 0.14])
-IDENTITY = np.array([0.0, 0.0, 0.0, 1.0])
 LYING = axis_angle_to_quaternion(np.array([np.pi / 2, 0.0, 0.0]))  # object z → planning −y
 
 

@@ -24,15 +24,6 @@ def as_poses(poses: np.ndarray) -> np.ndarray:
     return a.reshape(1, 7) if a.shape == (7,) else a
 
 
-def normalize_quaternions(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(..., 4)``; raises ``ValueError`` for a zero or non-finite one."""
-    q = np.asarray(q, dtype=np.float64)
-    n = np.linalg.norm(q, axis=-1, keepdims=True)
-    if not (np.isfinite(q).all() and np.all(n > _EPS)):
-        raise ValueError("zero or non-finite quaternion")
-    return q / n
-
-
 def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
     """Unit quaternions ``(..., 4)`` (x, y, z, w) → rotation matrices ``(..., 3, 3)`` (not re-normalised)."""
     q = np.asarray(q, dtype=np.float64)
@@ -144,16 +135,6 @@ def densify(poses: np.ndarray, max_translation_step: float, max_rotation_step: f
         count += n
         index.append(count - 1)
     return np.concatenate(chunks), np.asarray(index, dtype=np.int64)
-
-
-def path_lengths(poses: np.ndarray) -> tuple[float, float]:
-    """Total translation [m] and total rotation angle [rad] along a pose sequence."""
-    poses = as_poses(poses)
-    if len(poses) < 2:
-        return 0.0, 0.0
-    trans = float(np.linalg.norm(np.diff(poses[:, :3], axis=0), axis=1).sum())
-    rot = float(rotation_angle(poses[:-1, 3:], poses[1:, 3:]).sum())
-    return trans, rot
 
 
 def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:

@@ -17,7 +17,6 @@ capture only the collision checker and plain numbers; the validator class is def
 from __future__ import annotations
 
 import time
-from dataclasses import dataclass
 
 import numpy as np
 
@@ -78,15 +77,6 @@ def pose_to_state(space, pose: np.ndarray):
     rot = state.rotation()
     rot.x, rot.y, rot.z, rot.w = qx, qy, qz, qw
     return state
-
-
-@dataclass
-class SegmentResult:
-    poses: np.ndarray  # (n, 7), from start to goal inclusive
-    solved: bool
-    direct: bool  # the straight motion was valid; no search was needed
-    planner_time_s: float
-    simplify_time_s: float
 
 
 class OmplSetup:

@@ -236,10 +236,6 @@ def _check_keys(data: Mapping, allowed: Sequence[str], where: str) -> None:
             _fail(where, f"unknown key {key!r}{suggestion}; allowed: {', '.join(allowed)}")
 
 
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
-
-
 def _coerce(value: Any, tp: Any, where: str) -> Any:
     origin, args = typing.get_origin(tp), typing.get_args(tp)
     if origin in (typing.Union, types.UnionType):
