@@ -42,7 +42,10 @@ def test_render_writes_a_png(compact_checkpoint, hand_cloud, tmp_path):
     assert cli(["render", "--checkpoint", str(compact_checkpoint), "--hand", "nobody", "--out", str(out)]) == 2
 
 
-def test_train_needs_data_and_out(capsys):
-    with pytest.raises(SystemExit):
-        cli(["train", "--config", "compact"])
-    assert "--data and --out" in capsys.readouterr().err
+def test_train_needs_data_and_out(capsys, tmp_path):
+    for args in ([], ["--data", str(tmp_path)], ["--out", str(tmp_path / "run")]):
+        with pytest.raises(SystemExit) as exit_:
+            cli(["train", "--config", "compact", *args])
+        assert exit_.value.code == 2, args  # argparse's usage error
+        assert "--data and --out are required to train" in capsys.readouterr().err, args
+    assert not (tmp_path / "run").exists()

@@ -123,16 +123,26 @@ def test_bad_inputs_are_answered_with_codes_and_the_node_keeps_serving(planner_n
     assert res.success, res.message
 
 
-def test_two_million_point_scene_is_answered_within_the_budget(planner_node, ros):
+def test_two_million_point_scene_is_answered_within_the_budget(planner_node, ros, recheck):
     problem = make_problem("wall", "box", 5)
     rng = np.random.default_rng(0)
     # A dense floor slab under the whole workspace: inside the region the object can reach, so none of it may be
-    # cropped away and the planner has to downsample it.
+    # cropped away and the planner has to downsample it. The budget is generous (a slow, shared machine must not
+    # turn this into a TIMEOUT): what is asserted is the outcome — solved on the downsampled scene, within the
+    # budget it was given, collision-free against the raw cloud.
     big = np.vstack([problem.scene_points, rng.uniform([-0.5, -0.5, -0.03], [0.5, 0.5, -0.005], (2_000_000, 3))])
-    res = call(ros, request_for(problem, scene_points=big.astype(np.float32), planning_time=5.0), timeout=120.0)
-    if res.success:
-        assert "downsampled" in res.message
-        assert res.planning_time <= 5.0 + 1.0
-    else:
-        assert res.error_code == error_code("TIMEOUT"), res.message
+    big = big.astype(np.float32)
+    budget = 20.0
+    res = call(ros, request_for(problem, scene_points=big, planning_time=budget), timeout=180.0)
+    assert res.success, f"{res.error_code}: {res.message}"
+    assert res.error_code == 0
+    assert "downsampled" in res.message
+    assert 0.0 < res.planning_time <= budget + 1.0
+    poses = poses_of(res.trajectory)
+    assert np.allclose(poses[0], problem.start, atol=1e-6)
+    assert list(res.waypoint_indices) == [len(poses) - 1]
+    # The slab is 5 mm below the table top; the object never goes under it, so re-checking against the slab's top
+    # layer and the wall is re-checking against every point the object can come near.
+    near = big[big[:, 2] > -0.01].astype(np.float64)
+    assert recheck(poses, problem.object_points, near) >= MARGIN - 1e-6
     assert planner_node.alive()

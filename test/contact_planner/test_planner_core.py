@@ -399,11 +399,9 @@ def test_two_million_point_scene_is_downsampled_within_the_budget(wall, recheck)
     rng = np.random.default_rng(9)
     big = np.vstack([wall.scene_points, rng.uniform([-1, -1, -0.2], [1, 1, 0.0], (2_000_000, 3))])
     config = PlannerConfig(margin_m=MARGIN, max_scene_points=100_000)
-    try:
-        result = ObjectTrajectoryPlanner(config).plan(as_problem(wall, scene_points=big, planning_time_s=5.0))
-    except ContactError as err:  # a slow machine may run out of budget: then it must say so
-        assert err.code == error_code("TIMEOUT")
-        return
+    # A generous budget, so that a slow, shared machine cannot turn the outcome into a TIMEOUT.
+    result = ObjectTrajectoryPlanner(config).plan(as_problem(wall, scene_points=big, planning_time_s=20.0))
+    assert result.planning_time_s <= 20.0 + 1.0
     assert result.stats["scene_points_in"] == len(big)
     assert result.stats["scene_points_used"] <= 100_000
     assert "downsampled" in result.message

@@ -178,14 +178,29 @@ def test_bad_trajectories_are_invalid_goal(limits, points, fragments):
         validate_trajectory(ARM, points, limits, ARM)
 
 
+def accepted(trajectory, names, times, positions, velocities=None):
+    """Assert what validate_trajectory returned: the controller's joint order, the times and values as given."""
+    assert isinstance(trajectory, Trajectory)
+    assert trajectory.joint_names == tuple(names)
+    assert trajectory.times.tolist() == pytest.approx(times)
+    assert trajectory.positions.tolist() == [pytest.approx(row) for row in positions]
+    if velocities is None:
+        assert trajectory.velocities is None
+    else:
+        assert trajectory.velocities.tolist() == [pytest.approx(row) for row in velocities]
+    assert trajectory.efforts is None
+    return trajectory
+
+
 def test_continuous_joints_have_no_position_limit(limits):
-    validate_trajectory(ARM, [Point([0, 100.0, 0], 100.0)], limits, ARM)
+    accepted(validate_trajectory(ARM, [Point([0, 100.0, 0], 100.0)], limits, ARM), ARM, [100.0], [[0, 100.0, 0]])
 
 
 def test_limit_exactly_reached_passes(limits):
-    validate_trajectory(ARM, [Point([2.0, 0, 0.3], 10.0)], limits, ARM)
+    accepted(validate_trajectory(ARM, [Point([2.0, 0, 0.3], 10.0)], limits, ARM), ARM, [10.0], [[2.0, 0, 0.3]])
     # 1.5 rad/s exactly over the first segment from the start state
-    validate_trajectory(ARM, [Point([1.5, 0, 0], 1.0)], limits, ARM, start_state=dict.fromkeys(ARM, 0.0))
+    accepted(validate_trajectory(ARM, [Point([1.5, 0, 0], 1.0)], limits, ARM, start_state=dict.fromkeys(ARM, 0.0)),
+             ARM, [1.0], [[1.5, 0, 0]])
 
 
 def test_start_state_checks(limits):
@@ -194,14 +209,27 @@ def test_start_state_checks(limits):
         validate_trajectory(ARM, [Point([1.0, 0, 0], 1.0)], limits, ARM, start_state=start)  # 2 rad in 1 s
     with rejected(INVALID_GOAL, "time_from_start 0", "arm_joint1"):
         validate_trajectory(ARM, [Point([0.0, 0, 0], 0.0), Point([0.1, 0, 0], 1.0)], limits, ARM, start_state=start)
-    validate_trajectory(ARM, [Point([-1.0, 0, 0], 0.0), Point([0.0, 0, 0], 1.0)], limits, ARM, start_state=start)
-    validate_trajectory(
-        ARM, [Point([0, 0, 0], 1.0, velocities=[0, 0.5, 0])], limits, ARM, allow_nonzero_end_velocity=True
-    )
+    # A first point at time 0 where the joints are: accepted as given.
+    accepted(validate_trajectory(ARM, [Point([-1.0, 0, 0], 0.0), Point([0.0, 0, 0], 1.0)], limits, ARM,
+                                 start_state=start),
+             ARM, [0.0, 1.0], [[-1.0, 0, 0], [0.0, 0, 0]])
+    # A non-zero final velocity, where allowed, is kept.
+    accepted(validate_trajectory(ARM, [Point([0, 0, 0], 1.0, velocities=[0, 0.5, 0])], limits, ARM,
+                                 allow_nonzero_end_velocity=True),
+             ARM, [1.0], [[0, 0, 0]], velocities=[[0, 0.5, 0]])
+
+
+def test_joints_are_returned_in_the_controller_order(limits):
+    order = [ARM[2], ARM[0], ARM[1]]
+    point = Point([0.1, 0.2, 0.3], 2.0, velocities=[0.0, 0.0, 0.0])
+    accepted(validate_trajectory(order, [point], limits, ARM), ARM, [2.0], [[0.2, 0.3, 0.1]],
+             velocities=[[0.0, 0.0, 0.0]])
 
 
 def test_no_limits_means_only_structure_is_checked():
-    validate_trajectory(["a"], [Point([1e6], 1e-3)], None, ["a"])
+    accepted(validate_trajectory(["a"], [Point([1e6], 1e-3)], None, ["a"]), ["a"], [1e-3], [[1e6]])
+    with rejected(INVALID_GOAL, "not finite"):
+        validate_trajectory(["a"], [Point([math.nan], 1.0)], None, ["a"])
 
 
 # ------------------------------------------------------------------------------------------------ sampling

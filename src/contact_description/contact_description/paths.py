@@ -12,7 +12,6 @@ says where a name is looked up.
 from __future__ import annotations
 
 import os
-from importlib import resources
 from pathlib import Path
 
 PACKAGE = "contact_description"
@@ -32,15 +31,9 @@ CONFIG_PATH_ENV = "CONTACT_ROBOT_CONFIG_PATH"  # extra folders of robot YAMLs, o
 
 def package_dir() -> Path:
     """The installed ``contact_description`` folder (a real directory: the package is not zip-safe)."""
-    root = resources.files(PACKAGE)
-    if isinstance(root, Path) and (root / Path(__file__).name).is_file():
-        return root
-    # The name resolved to something else: a same-named folder without __init__.py earlier on sys.path (pytest
-    # puts test/ there, and test/contact_description/ exists) makes it a namespace package. This module's
-    # own folder is the package then.
     here = Path(__file__).resolve().parent
     if not (here / "robots").is_dir():
-        raise RuntimeError(f"{PACKAGE} is not installed as plain files ({root!r}); pybullet needs real paths")
+        raise RuntimeError(f"{PACKAGE} is not installed as plain files ({here}); pybullet needs real paths")
     return here
 
 

@@ -180,10 +180,19 @@ def test_load_by_name_uses_the_repository_config(name, tmp_path, monkeypatch):
         assert Path(mesh).is_relative_to(paths.package_dir()), mesh
 
 
+def test_the_package_under_pytest_is_the_real_one():
+    # No folder of the test tree is named like this package (test/description/, not test/contact_description/),
+    # so the name resolves to the package itself, not to a namespace package made of a test folder.
+    import contact_description as cd
+
+    assert cd.__file__ is not None
+    assert Path(cd.__file__).resolve().parent == paths.package_dir()
+    assert cd.load_robot is description.load_robot
+
+
 def test_public_api_in_a_plain_interpreter(tmp_path):
-    # Under pytest the name contact_description is shadowed by this test folder (test/ is on sys.path and the
-    # folder has no __init__.py, so it becomes a namespace package); the top-level API is checked in a plain
-    # interpreter, working directory elsewhere and without CONTACT_ROOT (the source tree is found by itself).
+    # The top-level API as an installed package sees it: in a plain interpreter, working directory elsewhere and
+    # without CONTACT_ROOT (the source tree is found by itself).
     code = (
         "import contact_description as cd\n"
         f"robot = cd.load_robot('flexiv_leap', cache_dir={str(tmp_path / 'cache')!r})\n"
