@@ -64,6 +64,9 @@ INTERFACE = NodeInterface(
         Param("control_rate_hz", 100.0, "trajectory control loop rate [Hz]"),
         Param("world_frame", "world", "frame of object poses, forces and the robot base"),
     ),
+    subscriptions=(
+        Endpoint("<group>/joint_trajectory", "trajectory_msgs/JointTrajectory", "streamed trajectories, per group"),
+    ),
     publications=(
         Endpoint("/clock", "rosgraph_msgs/Clock", "simulated time (for use_sim_time)"),
         Endpoint("camera/color/image_raw", "sensor_msgs/Image", "rgb8", "sensor_data"),
@@ -73,6 +76,7 @@ INTERFACE = NodeInterface(
         Endpoint("sim/segmentation_table", "contact_interfaces/SegmentationTable", "id -> object, link", "latched"),
         Endpoint("/tf_static", "tf2_msgs/TFMessage", "world -> base_link -> camera_color_optical_frame", "latched"),
         Endpoint("joint_states", "sensor_msgs/JointState", "every robot joint, >= 100 Hz"),
+        Endpoint("~/estopped", "std_msgs/Bool", "e-stop state", "latched"),
     ),
     services=(
         Endpoint("~/reset_scene", "contact_interfaces/ResetScene", "reload a scene (by seed)", "-"),
