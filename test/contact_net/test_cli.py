@@ -22,7 +22,7 @@ def test_hand_cloud_from_a_urdf_matches_the_builtin_hand(tmp_path):
     cloud = np.load(tmp_path / "my_leap.npy")
     assert cloud.shape == (2048, 6) and cloud.dtype == np.float32
     assert np.allclose(np.linalg.norm(cloud[:, 3:], axis=1), 1.0, atol=1e-4)
-    assert np.allclose(np.ptp(cloud[:, :3], axis=0), [0.24, 0.23, 0.06], atol=0.02)  # REFERENCE.md §2.8 extents
+    assert np.allclose(np.ptp(cloud[:, :3], axis=0), [0.24, 0.23, 0.06], atol=0.02)  # docs/REFERENCE.md §2.8 extents
     assert (tmp_path / "p.png").stat().st_size > 0
     assert cli(["hand-cloud", "leap_hand", "--out", str(tmp_path / "leap.npy")]) == 0
     from scipy.spatial import cKDTree

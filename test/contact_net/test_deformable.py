@@ -75,7 +75,7 @@ def test_derived_examples_are_valid(generated, kind):
             np.linalg.norm(disp, axis=1) * np.linalg.norm(ex.motion[contacts], axis=1))
         assert np.all(cos > 0.8)
         assert np.max(np.linalg.norm(ex.motion, axis=1)) >= deformable.MIN_MOTION_M
-        # Physics in the slots of REFERENCE.md §2.5, raw SI values.
+        # Physics in the slots of docs/REFERENCE.md §2.5, raw SI values.
         used = {name for name, v in zip(PHYSICS_SLOTS, ex.physics) if np.isfinite(v)}
         expected = {"cloth": {"friction", "stretch_stiffness", "bend_stiffness"},
                     "plasticine": {"friction", "inv_youngs_modulus", "poisson_ratio"}, "rope": {"friction"}}[kind]

@@ -97,7 +97,7 @@ def test_hand_cloud_is_deterministic_with_outward_normals(name, tmp_path):
 
 def test_hand_cloud_extents_match_the_reference(tmp_path):
     leap = hands.hand_cloud("leap_hand", folder=tmp_path)[:, :3]
-    assert np.allclose(np.ptp(leap, axis=0), [0.24, 0.23, 0.06], atol=0.01)  # REFERENCE §2.8
+    assert np.allclose(np.ptp(leap, axis=0), [0.24, 0.23, 0.06], atol=0.01)  # docs/REFERENCE.md §2.8
     allegro = hands.hand_cloud("allegro_hand", folder=tmp_path)[:, :3]
     assert sorted(np.ptp(allegro, axis=0)) == pytest.approx([0.07, 0.24, 0.25], abs=0.01)
 

@@ -34,7 +34,7 @@ def test_forward_shapes(name, boxes, hand_cloud):
     with torch.no_grad():
         prior = model(obj[:1], hand[:1], num_samples=3, generator=torch.Generator().manual_seed(0))
     assert prior.heatmap.shape == (1, 3, 2048) and prior.force.shape == (1, 3, 2048, 3)
-    if name == "paper":  # REFERENCE.md §1.2: 5,046,484 registered + Γ (1,212) + our absent embedding (10)
+    if name == "paper":  # docs/REFERENCE.md §1.2: 5,046,484 registered + Γ (1,212) + our absent embedding (10)
         assert abs(parameter_count(model) - (5_046_484 + 1_212 + 10)) < 500
 
 

@@ -61,7 +61,7 @@ STORAGE_SUFFIXES = {".mcap": "mcap", ".db3": "sqlite3"}
 BAG_VERSION = 9  # what Jazzy's rosbag2 writes
 
 # A recorder must not drop what it is sent: KEEP_LAST 5 lost messages when the writer
-# lagged (ENVIRONMENT.md); this depth covers seconds of a 100 Hz topic.
+# lagged (measured on the development machine); this depth covers seconds of a 100 Hz topic.
 RECORD_DEPTH = 1000
 DEFAULT_PLAY_DEPTH = 10
 

@@ -1,7 +1,7 @@
 """ROS messages ↔ numpy arrays: the one conversion module of the stack.
 
-There is no ``sensor_msgs_py``, ``cv_bridge`` or ``ros2_numpy`` in this environment (ENVIRONMENT.md), so every
-package converts through here. Sections:
+There is no ``sensor_msgs_py``, ``cv_bridge`` or ``ros2_numpy`` among the ROS 2 Jazzy wheels on PyPI (they are not
+published there), so every package converts through here. Sections:
 
 - time: ``builtin_interfaces/Time`` ↔ integer nanoseconds / float seconds (``to_stamp`` accepts all of them);
 - PointCloud2: any field layout ↔ structured arrays, plus float32 ``(N, 3)`` helpers and PCL ``rgb`` packing;

@@ -5,10 +5,12 @@ topics, services and actions — in a :class:`NodeInterface`.  That table is use
 times: the constructor declares the parameters from it, ``--help`` prints it without
 touching DDS, and the README's node table is checked against it by a test.
 
-:func:`run_node` owns the process life cycle that ENVIRONMENT.md found to work: one
-``SingleThreadedExecutor`` spun in a background thread, SIGINT/SIGTERM turned into an
-orderly shutdown (executor, thread, node, context), and a non-zero exit code with a
-one-line message, not a traceback, when the node cannot start.
+:func:`run_node` owns the process life cycle that works with rclpy 7.1 (Jazzy): one
+``SingleThreadedExecutor`` spun in a background thread (a ``MultiThreadedExecutor`` was measured
+to stall a 100 Hz timer for 0.5-1 s in about one run in four, and one still spinning at
+interpreter exit aborts the process), SIGINT/SIGTERM turned into an orderly shutdown
+(executor, thread, node, context), and a non-zero exit code with a one-line message, not a
+traceback, when the node cannot start.
 """
 
 from __future__ import annotations

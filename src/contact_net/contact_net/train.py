@@ -550,7 +550,7 @@ def write_model_card(run_dir: str | Path, data_dir: str | Path | None = None) ->
     lines = [
         f"# contact_net `{net.name}` checkpoint",
         "",
-        f"The contact/force heatmap network (REFERENCE.md §1) in its `{net.name}` configuration: "
+        f"The contact/force heatmap network (docs/REFERENCE.md §1) in its `{net.name}` configuration: "
         f"{parameter_count(ContactNet(net)):,} parameters, `model.safetensors` {size_mb:.1f} MB (weights + "
         "config; `contact_net.core.checkpoint`). Trained on the data-synthesis shards only; the evaluation "
         "objects (pybullet_data `random_urdfs`) and the Allegro hand are never trained on.",

@@ -1,6 +1,6 @@
 """Configuration of the heatmap network and of its training, as typed dataclasses.
 
-Two network presets share one code path (REFERENCE.md §1.2 for the original's sizes):
+Two network presets share one code path (docs/REFERENCE.md §1.2 for the original's sizes):
 
 - ``paper``: the ManiFoundation sizes (PointNet++ 512/128/all centroids, 128-d object features, 16-d hand
   feature, 64-d latent, decoders PointNet(·, 128, ·)), about 5 M parameters;
@@ -42,7 +42,7 @@ class SetAbstractionConfig:
 
 @dataclass(frozen=True)
 class NetConfig:
-    """Sizes of every module of the network (REFERENCE.md §1.2). All lengths in normalised object units."""
+    """Sizes of every module of the network (docs/REFERENCE.md §1.2). All lengths in normalised object units."""
 
     name: str = "paper"
     num_points: int = 2048  # object and hand points per query (inputs are resampled to this)
@@ -157,7 +157,7 @@ COMPACT = NetConfig(
 
 @dataclass(frozen=True)
 class TrainConfig:
-    """Optimisation and bookkeeping of ``contact_net train`` (REFERENCE.md §1.3-1.4 for the original's values)."""
+    """Optimisation and bookkeeping of ``contact_net train`` (docs/REFERENCE.md §1.3-1.4 for the original's values)."""
 
     steps: int = 20_000
     batch_size: int = 32

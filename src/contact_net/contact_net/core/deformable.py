@@ -4,7 +4,7 @@ Each kind has the generator API of ``contact_net.core.rigid``: ``generate(task) 
 ``{"kind": "cloth" | "plasticine" | "rope", "recipe": {...}, "seed": int, "count": int}`` and
 ``derive(record) -> Example``.
 
-What is simulated (seed paper, section II.B and II.C; REFERENCE.md §2)
+What is simulated (seed paper, section II.B and II.C; docs/REFERENCE.md §2)
 ----------------------------------------------------------------------
 - **Cloth**: a square/towel or a T-shirt outline as a triangulated grid sheet (≤ 3500 vertices, one
   connected component), a pybullet mass-spring soft body. It is dropped flat onto the table from a few
@@ -424,7 +424,7 @@ def _sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) 
 def contact_maps(points: np.ndarray, normals: np.ndarray, contacts: np.ndarray,
                  forces: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """(heatmap (N,), forcemap (N, 3)) of contact point indices and their force vectors, by the rigid
-    generator's definitions (:mod:`contact_net.core.surface`, REFERENCE.md §2.6): graph-geodesic Gaussian
+    generator's definitions (:mod:`contact_net.core.surface`, docs/REFERENCE.md §2.6): graph-geodesic Gaussian
     kernels, σ = longest bounding-box edge / 25, max over contacts; dominant contact's force × kernel,
     largest norm 1, never NaN."""
     from contact_net.core import surface

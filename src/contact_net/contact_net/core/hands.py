@@ -13,7 +13,7 @@ Hands (:data:`HAND_SPECS`):
   pose: both jaws at their upper limit (fully open).
 - ``allegro_hand``: the Allegro Hand v4 (right), EVALUATION ONLY (the paper's unseen hand): ``trainable`` is
   False and :func:`require_trainable` refuses it. Open pose q = 0 except the thumb rotation ``joint_12.0`` =
-  0.3 rad (REFERENCE §2.8).
+  0.3 rad (docs/REFERENCE.md §2.8).
 
 Frames: every position is in the hand's *root frame*, the root link of its URDF (``world`` for LEAP,
 ``world1`` for Allegro, ``right_gripper_base_link`` for KG-3, ``base_link`` for the parallel gripper), which is

@@ -1,4 +1,4 @@
-"""The contact-point and contact-force heatmap network (REFERENCE.md §1), re-implemented in plain PyTorch.
+"""The contact-point and contact-force heatmap network (docs/REFERENCE.md §1), re-implemented in plain PyTorch.
 
 Given an object cloud with its per-point target motion, region mask and physical properties (25 channels,
 :func:`encode_inputs`) and a hand cloud (metres, normals), predict for each object point a contact heat and
@@ -80,7 +80,7 @@ def physics_features(physics: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
 
 @dataclass
 class EncodedObject:
-    """An object cloud as the network sees it (REFERENCE.md §1.1), plus what maps it back to metres."""
+    """An object cloud as the network sees it (docs/REFERENCE.md §1.1), plus what maps it back to metres."""
 
     channels: np.ndarray  # (N, 25) float32
     center: np.ndarray  # (3,) float64, metres: the cloud mean (subtracted)
@@ -330,7 +330,7 @@ def kl_to_standard_normal(mu: Tensor, log_sigma: Tensor) -> Tensor:
 
 def contact_loss(out: NetOutput, heatmap: Tensor, forcemap: Tensor, kl_weight: float,
                  train: TrainConfig) -> dict[str, Tensor]:
-    """REFERENCE.md §1.3: ``w_kl · (√(1 + KL²) − 1) + w_h · MSE(heatmap) + w_f · MSE(force map)``.
+    """docs/REFERENCE.md §1.3: ``w_kl · (√(1 + KL²) − 1) + w_h · MSE(heatmap) + w_f · MSE(force map)``.
 
     ``heatmap (B, N)`` in [0, 1], ``forcemap (B, N, 3)`` with largest norm 1. With ``train.heatmap_pos_weight``
     p > 0 both squared errors are weighted per point by ``1 + p · heatmap`` (normalised to a mean weight of 1

@@ -15,7 +15,7 @@ Two exact rewrites keep the CPU cost down:
   (:meth:`Dense.forward_parts`), which lets the decoders add the latent sample's contribution to a per-point
   term computed once for all samples.
 
-Conventions follow REFERENCE.md §1.2: FPS starts at index 0 (deterministic; the original drew a random start),
+Conventions follow docs/REFERENCE.md §1.2: FPS starts at index 0 (deterministic; the original drew a random start),
 ball query keeps the first ``nsample`` indices in index order and pads with the first, feature propagation
 interpolates the three nearest neighbours with weights ``1 / d²``.
 """
@@ -247,7 +247,7 @@ class FeaturePropagation(nn.Module):
 
 
 class PointNet(nn.Module):
-    """PointNet(i, h, o) of REFERENCE.md §1.2: i → h → 2h → 4h (each BN + ReLU) → o (linear).
+    """PointNet(i, h, o) of docs/REFERENCE.md §1.2: i → h → 2h → 4h (each BN + ReLU) → o (linear).
 
     :meth:`forward_parts` takes the input as broadcastable parts (e.g. a per-point condition ``(B, 1, N, ·)``
     and per-sample latents ``(B, K, 1, ·)``) and returns the per-point output and its max over points.

@@ -13,7 +13,7 @@ the forces at those contacts:
    (:func:`select_candidates`, farthest-point sampling), among which :func:`greedy_contacts` picks the few
    whose linearised friction pyramids realise the step-5 wrench best (forward selection by the non-negative
    least-squares residual, :func:`pyramid_residual`); ``selection="nms"``: the ``max_contacts`` hottest
-   peaks of a non-maximum suppression (:func:`select_contacts`, REFERENCE.md §3.1, radius halving until
+   peaks of a non-maximum suppression (:func:`select_contacts`, docs/REFERENCE.md §3.1, radius halving until
    enough peaks), as the original; ``selection="random"`` (an
    ablation for ``bench/contact_net.py``): the same greedy selection over as many uniformly random points
    of the region (the heatmap only orders them). Deformables: the NMS peaks, whatever ``selection`` says;
@@ -41,7 +41,7 @@ from contact_net.core.example import MASS, OBJECT_TYPES, PHYSICS_SLOTS, wrench_f
 
 MIN_POINTS = 16
 RIGID_TYPES = ("rigid", "articulated")
-DEFAULT_FRICTION = 0.5  # REFERENCE.md §2.5: the original's inference default for rigid objects
+DEFAULT_FRICTION = 0.5  # docs/REFERENCE.md §2.5: the original's inference default for rigid objects
 SELECTIONS = ("wrench", "nms", "random")  # rigid contact selection (module docstring, step 4)
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -51,7 +51,7 @@ SELECTIONS = ("wrench", "nms", "random")  # rigid contact selection (module docs
 
 @dataclass(frozen=True)
 class NMSConfig:
-    """Non-maximum suppression over a heatmap (REFERENCE.md §3.1) and the wrench-aware selection among its peaks
+    """Non-maximum suppression over a heatmap (docs/REFERENCE.md §3.1) and the wrench-aware selection among its peaks
     (:func:`greedy_contacts`); ``radius`` in normalised object units."""
 
     radius: float = 0.2  # × the object's half-size L → metres

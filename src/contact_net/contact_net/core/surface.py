@@ -1,6 +1,6 @@
 """Object surface clouds and the ground-truth maps defined on them.
 
-Sensor model (what the reference's ObjectModel does, REFERENCE §2.1): ``n_cameras`` virtual cameras on a
+Sensor model (what the reference's ObjectModel does, docs/REFERENCE.md §2.1): ``n_cameras`` virtual cameras on a
 randomly rotated sphere around the object, each casting ``rays_per_camera`` rays spread uniformly over the
 cone that just covers the object's bounding sphere; the first hits, thinned by farthest-point sampling to
 2048 points, with the outward face normals of the hit triangles. Parts that no camera sees (deep inside a

@@ -29,7 +29,7 @@ def box_cloud(half_extents: np.ndarray, n: int, rng: np.random.Generator) -> tup
 
 
 def force_map(heat_per_contact: np.ndarray, forces: np.ndarray) -> np.ndarray:
-    """REFERENCE.md §2.6: each contact's force weighted by its own kernel (later contacts overwrite), max norm 1."""
+    """docs/REFERENCE.md §2.6: each contact's force weighted by its own kernel (later ones overwrite), max norm 1."""
     n = heat_per_contact.shape[0]
     out = np.zeros((n, 3), np.float64)
     for j in range(heat_per_contact.shape[1]):

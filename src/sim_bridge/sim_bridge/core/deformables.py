@@ -5,7 +5,7 @@ Cloth and volumes are pybullet soft bodies and need a world made with
 ``resetSimulation(RESET_USE_DEFORMABLE_WORLD)``; their node positions come from
 ``getMeshData(..., flags=MESH_DATA_SIMULATION_MESH)``.  ``applyExternalForce`` does nothing on soft
 bodies: move them through anchors to a moving body.  The rope is rigid bodies only and runs in
-either world.  Parameters that keep these stable at 240 Hz (ENVIRONMENT.md): cloth as a mass-spring
+either world.  Parameters measured to keep these stable at 240 Hz: cloth as a mass-spring
 grid with damping (without damping it explodes), a volume with ``mu >= 2000`` and ``lambda`` about
 ``2.5 mu`` at about 125 nodes, capsules with a little rolling friction (without it a straight chain
 rolls off the table as one piece).
