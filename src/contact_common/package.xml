@@ -16,6 +16,12 @@
   <exec_depend>contact_interfaces</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>builtin_interfaces</exec_depend>
+  <exec_depend>rcl_interfaces</exec_depend>
+  <exec_depend>python3-ruamel.yaml</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): rosbags, lz4, backports-zstd -->
 
   <test_depend>python3-pytest</test_depend>
 

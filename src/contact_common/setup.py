@@ -14,7 +14,10 @@ setup(
     zip_safe=True,
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
-    description="Conversions, node runner, bring-up, bag tools and test harness.",
+    description=(
+        "Shared plumbing of the contact-synthesis stack: msg/numpy conversions, the node runner, the error "
+        "convention, graph bring-up, rosbag2 record/play and the test harness."
+    ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [

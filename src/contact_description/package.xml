@@ -3,7 +3,7 @@
 <package format="3">
   <name>contact_description</name>
   <version>0.1.0</version>
-  <description>Robot models (URDF + meshes of the LEAP Hand, Allegro, Flexiv Rizon 4s and Kinova MOVO arm) and the ROS-free assembly of arm + hand robots from them, with controller groups, limits and tip frames.</description>
+  <description>Robot models (URDF + meshes of the LEAP Hand, Allegro, a parallel gripper, Flexiv Rizon 4s and Kinova MOVO arm) and the ROS-free assembly of arm + hand robots from them, with controller groups, limits and tip frames.</description>
   <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
   <!-- The Python code; the vendored models keep their own licences (MIT, BSD-2-Clause, BSD-3-Clause,
        Apache-2.0), see contact_description/robots/SOURCES.md and the LICENSE files beside each model. -->

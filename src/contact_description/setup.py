@@ -39,8 +39,9 @@ setup(
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
     description=(
-        "Robot models (LEAP Hand, Allegro, Flexiv Rizon 4s, Kinova MOVO arm) and the ROS-free assembly of "
-        "arm + hand robots from them."
+        "Robot models (URDF + meshes of the LEAP Hand, Allegro, a parallel gripper, Flexiv Rizon 4s and "
+        "Kinova MOVO arm) and the ROS-free assembly of arm + hand robots from them, with controller "
+        "groups, limits and tip frames."
     ),
     license="Apache-2.0",
     entry_points={

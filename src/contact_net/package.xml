@@ -17,13 +17,13 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
-  <exec_depend>python3-trimesh</exec_depend>
-  <exec_depend>python3-sklearn</exec_depend>
   <exec_depend>python3-tqdm</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>pinocchio</exec_depend>
-  <!-- pip-only (requirements/requirements.txt): open3d, pybullet, manifold3d, coacd, ray, safetensors, cvxpy -->
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-open3d</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet, trimesh, manifold3d, coacd, ray, safetensors, cvxpy, threadpoolctl -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -14,6 +14,12 @@
   <exec_depend>contact_interfaces</exec_depend>
   <exec_depend>contact_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>tf2_msgs</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-opencv</exec_depend>
+  <exec_depend>python3-open3d</exec_depend>
+  <exec_depend>python3-torch</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): transformers -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -15,8 +15,9 @@ setup(
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
     description=(
-        "Task decomposition and object-centric RRT-Connect (OMPL + FCL) over point clouds: sparse "
-        "waypoints to dense collision-free object trajectories."
+        "Object-centric motion planning over point clouds: OMPL RRT-Connect with compiled sphere-tree vs "
+        "cell-grid collision checks (python-fcl as an alternative), from sparse waypoints to dense, "
+        "collision-free, time-parameterised object trajectories."
     ),
     license="Apache-2.0",
     entry_points={

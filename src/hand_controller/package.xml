@@ -3,7 +3,7 @@
 <package format="3">
   <name>hand_controller</name>
   <version>0.1.0</version>
-  <description>Wrench-based refinement of predicted contacts into hand poses and finger joints, arm IK, execution and real robot drivers.</description>
+  <description>Robot drivers behind the FollowJointTrajectory interface (LEAP Hand over Dynamixel, Flexiv RDK, the MOVO bridge, a mock) and the trajectory handling they share: validation against URDF limits, sampling, tolerances, watchdog and e-stop.</description>
   <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -20,6 +20,8 @@
   <exec_depend>contact_common</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>contact_description</exec_depend>
+  <exec_depend>action_msgs</exec_depend>
+  <exec_depend>dynamixel_sdk</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

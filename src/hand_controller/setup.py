@@ -15,8 +15,9 @@ setup(
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
     description=(
-        "Wrench-based refinement of predicted contacts into hand poses and finger joints, arm IK, "
-        "execution and real robot drivers."
+        "Robot drivers behind the FollowJointTrajectory interface (LEAP Hand over Dynamixel, Flexiv RDK, "
+        "the MOVO bridge, a mock) and the trajectory handling they share: validation against URDF "
+        "limits, sampling, tolerances, watchdog and e-stop."
     ),
     license="Apache-2.0",
     entry_points={

@@ -3,7 +3,7 @@
 <package format="3">
   <name>sim_bridge</name>
   <version>0.1.0</version>
-  <description>pybullet stand-ins for the robots with the ROS interface of their real drivers, RGB-D cameras, scenes and success metrics.</description>
+  <description>pybullet stand-ins of the robot cell: robots with the ROS interface of their real drivers, an RGB-D camera in the RealSense layout, seeded scenes (rigid, articulated, cloth, rope, plasticine) and ground-truth services.</description>
   <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -21,8 +21,11 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-opencv</test_depend>
+  <test_depend>contact_perception</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

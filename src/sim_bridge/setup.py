@@ -15,8 +15,9 @@ setup(
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
     description=(
-        "pybullet stand-ins for the robots with the ROS interface of their real drivers, RGB-D "
-        "cameras, scenes and success metrics."
+        "pybullet stand-ins of the robot cell: robots with the ROS interface of their real drivers, an "
+        "RGB-D camera in the RealSense layout, seeded scenes (rigid, articulated, cloth, rope, "
+        "plasticine) and ground-truth services."
     ),
     license="Apache-2.0",
     entry_points={

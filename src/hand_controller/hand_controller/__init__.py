@@ -1,5 +1,6 @@
-"""Wrench-based refinement of predicted contacts into hand poses and finger joints, arm IK, execution
-and real robot drivers.
+"""Robot drivers behind the FollowJointTrajectory interface (LEAP Hand over Dynamixel, Flexiv RDK, the MOVO
+bridge, a mock) and the trajectory handling they share: validation against URDF limits, sampling, tolerances,
+watchdog and e-stop.
 
 ``core`` is ROS-free (numpy/torch in, numpy/torch out); ``nodes`` holds the thin rclpy shells.
 """

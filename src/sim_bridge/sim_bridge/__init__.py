@@ -1,5 +1,6 @@
-"""pybullet stand-ins for the robots with the ROS interface of their real drivers, RGB-D cameras,
-scenes and success metrics.
+"""pybullet stand-ins of the robot cell: robots with the ROS interface of their real drivers, an RGB-D camera
+in the RealSense layout, seeded scenes (rigid, articulated, cloth, rope, plasticine) and ground-truth
+services.
 
 ``core`` is ROS-free (numpy/torch in, numpy/torch out); ``nodes`` holds the thin rclpy shells.
 """
