@@ -10,6 +10,8 @@ import pytest
 from scipy.spatial import cKDTree
 
 from contact_common.errors import ContactError, error_code
+from contact_planner.benchmarks.rrt_connect import PythonRRTConnect
+from contact_planner.benchmarks.scenes import make_problem, object_cloud
 from contact_planner.core.collision import (
     FclCollisionChecker,
     ObjectModel,
@@ -27,8 +29,6 @@ from contact_planner.core.geometry import (
 from contact_planner.core.motion import SampledMotionValidator
 from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
 from contact_planner.core.repair import repair_waypoint
-from contact_planner.core.rrt_connect import PythonRRTConnect
-from contact_planner.core.scenes import make_problem, object_cloud
 from contact_planner.core.timing import MotionLimits, limit_ratios, time_parameterize
 from contact_planner.core.validation import PlanningProblem, validate
 
@@ -399,11 +399,9 @@ def test_two_million_point_scene_is_downsampled_within_the_budget(wall, recheck)
     rng = np.random.default_rng(9)
     big = np.vstack([wall.scene_points, rng.uniform([-1, -1, -0.2], [1, 1, 0.0], (2_000_000, 3))])
     config = PlannerConfig(margin_m=MARGIN, max_scene_points=100_000)
-    try:
-        result = ObjectTrajectoryPlanner(config).plan(as_problem(wall, scene_points=big, planning_time_s=5.0))
-    except ContactError as err:  # a slow machine may run out of budget: then it must say so
-        assert err.code == error_code("TIMEOUT")
-        return
+    # A generous budget, so that a slow, shared machine cannot turn the outcome into a TIMEOUT.
+    result = ObjectTrajectoryPlanner(config).plan(as_problem(wall, scene_points=big, planning_time_s=20.0))
+    assert result.planning_time_s <= 20.0 + 1.0
     assert result.stats["scene_points_in"] == len(big)
     assert result.stats["scene_points_used"] <= 100_000
     assert "downsampled" in result.message
@@ -443,7 +441,7 @@ def test_planning_leaves_no_ompl_objects_behind_at_exit():
 
     code = (
         "from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig\n"
-        "from contact_planner.core.scenes import make_problem\n"
+        "from contact_planner.benchmarks.scenes import make_problem\n"
         "from contact_planner.core.validation import PlanningProblem\n"
         "for scene in ('wall', 'passage'):\n"
         "    p = make_problem(scene, 'box', seed=3)\n"
