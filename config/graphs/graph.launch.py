@@ -4,7 +4,7 @@
     ros2 launch config/graphs/graph.launch.py graph:=example_talker.yaml params:="talker.rate_hz:=5.0"
 
 The nodes are built at launch time from the YAML by contact_common's own loader
-(``contact_common.bringup.load_graph``, the one ``contact_launch`` uses), so the YAML stays the
+(``contact_common.graph.load_graph``, the one ``contact_launch`` uses), so the YAML stays the
 single description of a graph. A relative ``graph`` path is taken from the current folder,
 else from this file's folder. ``params`` holds ``NODE.PARAM:=VALUE`` overrides separated by
 spaces, like ``contact_launch -p``. Needs contact_common importable (the colcon install sourced).
@@ -17,7 +17,7 @@ from launch import LaunchDescription
 from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 
-from contact_common.bringup import load_graph
+from contact_common.graph import load_graph
 from contact_common.launch_file import launch_nodes
 
 HERE = os.path.dirname(os.path.abspath(__file__))

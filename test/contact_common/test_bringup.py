@@ -1,6 +1,7 @@
 """contact_launch: graph files, node command lines, the supervisor and the ros2 launch routes."""
 
 import ast
+import io
 import runpy
 import shlex
 import signal
@@ -13,9 +14,11 @@ from pathlib import Path
 import pytest
 import yaml
 
-from contact_common.bringup import GraphError, load_graph, main, node_command
+from contact_common.bringup import main
+from contact_common.graph import GraphError, load_graph, node_command
 from contact_common.launch_file import generate_launch_source, node_kwargs
 from contact_common.node import parameter_text
+from contact_common.supervisor import Supervisor
 from contact_common.testing import repo_root, wait_until
 
 ROOT = repo_root()
@@ -642,10 +645,6 @@ def test_a_non_required_node_dying_leaves_the_graph_running(ros, launch, tmp_pat
 
 
 def test_prefixes_are_coloured_on_a_terminal(tmp_path):
-    import io
-
-    from contact_common.supervisor import Supervisor
-
     graph = load_graph(write_graph(tmp_path, [{"name": "echo", "executable": script(tmp_path, "echo", ECHO)}]))
     out, err = io.StringIO(), io.StringIO()
     assert Supervisor(graph, stdout=out, stderr=err, colour=True).run() == 0

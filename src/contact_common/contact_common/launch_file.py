@@ -1,6 +1,6 @@
 """The graph YAML as ``ros2 launch`` sees it, for a real ROS install (launch + launch_ros).
 
-Two routes, one mapping (:func:`node_kwargs`) from a :class:`~contact_common.bringup.NodeSpec`
+Two routes, one mapping (:func:`node_kwargs`) from a :class:`~contact_common.graph.NodeSpec`
 to the keyword arguments of ``launch_ros.actions.Node``:
 
 * :func:`generate_launch_source` writes a standalone Python launch file
@@ -28,7 +28,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from contact_common.bringup import GraphSpec, NodeSpec
+from contact_common.graph import GraphSpec, NodeSpec
 
 
 @dataclass(frozen=True)

@@ -24,7 +24,7 @@ for exits and acts on the signals that the handlers only record.  Having no othe
 also makes it safe to set, between fork and exec, the Linux parent-death signal that
 SIGTERMs the nodes if ``contact_launch`` itself is killed.
 
-The exit-code rules are those of :data:`contact_common.bringup.EXIT_CODES_HELP`.
+The exit-code rules are those of :data:`contact_common.graph.EXIT_CODES_HELP`.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import IO, TextIO
 
-from contact_common.bringup import EXIT_CANNOT_START, EXIT_NODE_FAILED, EXIT_OK, GraphSpec, NodeSpec, node_command
+from contact_common.graph import EXIT_CANNOT_START, EXIT_NODE_FAILED, EXIT_OK, GraphSpec, NodeSpec, node_command
 from contact_common.node import READY_FD_ENV
 
 TAIL_LINES = 20  # lines of a failed node's output repeated with its exit message
