@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from contact_net.core import deformable
+from contact_net.core.deformable import cloth, common, plasticine
 from contact_net.core.example import N_POINTS, PHYSICS_SLOTS
 
 
@@ -74,7 +75,7 @@ def test_derived_examples_are_valid(generated, kind):
         cos = np.sum(disp * ex.motion[contacts], axis=1) / (
             np.linalg.norm(disp, axis=1) * np.linalg.norm(ex.motion[contacts], axis=1))
         assert np.all(cos > 0.8)
-        assert np.max(np.linalg.norm(ex.motion, axis=1)) >= deformable.MIN_MOTION_M
+        assert np.max(np.linalg.norm(ex.motion, axis=1)) >= common.MIN_MOTION_M
         # Physics in the slots of REFERENCE.md §2.5, raw SI values.
         used = {name for name, v in zip(PHYSICS_SLOTS, ex.physics) if np.isfinite(v)}
         expected = {"cloth": {"friction", "stretch_stiffness", "bend_stiffness"},
@@ -96,37 +97,37 @@ def test_cloth_meshes_follow_the_seed_paper():
     rng = np.random.default_rng(3)
     shapes = set()
     for recipe in deformable.sample_recipes("cloth", rng, 12):
-        geo = deformable._cloth_geometry(json.dumps(recipe, sort_keys=True))
+        geo = cloth.cloth_geometry(json.dumps(recipe, sort_keys=True))
         shapes.add(recipe["shape"])
-        assert len(geo.vertices) <= deformable.MAX_CLOTH_VERTICES
-        assert deformable._components(geo.faces, len(geo.vertices)) == 1
+        assert len(geo.vertices) <= cloth.MAX_CLOTH_VERTICES
+        assert cloth._components(geo.faces, len(geo.vertices)) == 1
         assert np.all(geo.vertices[:, 2] == 0.0)
     assert shapes == {"square", "tshirt"}
 
 
 def test_plasticine_surface_is_closed_and_outward():
     recipe = deformable.sample_recipes("plasticine", np.random.default_rng(5), 1)[0]
-    geo = deformable._volume_geometry(json.dumps(recipe, sort_keys=True))
+    geo = plasticine.volume_geometry(json.dumps(recipe, sort_keys=True))
     tri = geo.points[geo.faces]
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     # Divergence theorem: a closed outward surface encloses the tets' volume.
     enclosed = np.einsum("ij,ij->i", tri[:, 0], normal).sum() / 6.0
-    assert enclosed == pytest.approx(deformable._tet_volumes(geo.points, geo.tets).sum(), rel=1e-9)
+    assert enclosed == pytest.approx(plasticine.tet_volumes(geo.points, geo.tets).sum(), rel=1e-9)
     edges = np.sort(np.concatenate([geo.faces[:, [0, 1]], geo.faces[:, [1, 2]], geo.faces[:, [2, 0]]]), axis=1)
     _, counts = np.unique(edges, axis=0, return_counts=True)
     assert np.all(counts == 2)  # watertight
-    assert len(np.unique(geo.clusters)) == deformable.PLASTICINE_CLUSTERS
+    assert len(np.unique(geo.clusters)) == plasticine.PLASTICINE_CLUSTERS
 
 
 def test_quantisation():
     x = np.array([[0.0, -1.99, 1.99], [1e-5, 0.123456, -0.5]])
-    q = deformable.quantise_positions(x)
+    q = common.quantise_positions(x)
     assert q.dtype == np.int16
-    assert np.max(np.abs(deformable.dequantise_positions(q) - x)) <= deformable.POSITION_STEP_M / 2
+    assert np.max(np.abs(common.dequantise_positions(q) - x)) <= deformable.POSITION_STEP_M / 2
     with pytest.raises(ValueError, match="±2 m"):
-        deformable.quantise_positions(np.array([[2.1, 0.0, 0.0]]))
+        common.quantise_positions(np.array([[2.1, 0.0, 0.0]]))
     quat = np.array([[0.0, 0.0, np.sin(0.3), np.cos(0.3)]])
-    assert np.allclose(deformable.dequantise_quaternions(deformable.quantise_quaternions(quat)), quat, atol=1e-4)
+    assert np.allclose(common.dequantise_quaternions(common.quantise_quaternions(quat)), quat, atol=1e-4)
 
 
 def test_unknown_kind_is_refused():

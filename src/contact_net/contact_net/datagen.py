@@ -54,7 +54,7 @@ class GenerateConfig:
     shard_size: int = 1000  # examples per shard (about; a shard holds whole tasks of one kind)
     examples_per_object: int = 8  # rigid: per (object, scale, hand) instance
     cloth_per_object: int = 20
-    plasticine_per_object: int = 100  # seed paper, section II.C (deformable.PLASTICINE_EXAMPLES_PER_OBJECT)
+    plasticine_per_object: int = 100  # seed paper, section II.C (deformable.plasticine.PLASTICINE_EXAMPLES_PER_OBJECT)
     rope_per_object: int = 20
     deformable_task_size: int = 5  # deformable examples per generator task
     job_seconds: float = 1.0  # the work a Ray job should hold (several tasks per job for fast kinds)
