@@ -63,25 +63,25 @@ def rigid_run(workers: int, cfg, warm_cfg, root: Path) -> dict:
 
 def derive_costs(directory: Path, cache: Path) -> dict:
     """ms per example to derive a set in a fresh process state (first epoch) and to read it from the cache."""
-    from contact_net.core import rigid, shards
+    from contact_net.core import dataset_format, derive_cache, rigid
 
     rigid._object_model.cache_clear()  # as in a new process: object models are rebuilt
-    ds = shards.Dataset(directory)
+    ds = dataset_format.Dataset(directory)
     n = len(ds)
     t0 = time.perf_counter()
     for entry in ds.shard_entries():
-        shards.DeriveCache(cache).load(ds.shard(entry))
+        derive_cache.DeriveCache(cache).load(ds.shard(entry))
     first = time.perf_counter() - t0
     t1 = time.perf_counter()
     for entry in ds.shard_entries():
-        for _ in shards.DeriveCache(cache).load(ds.shard(entry)):
+        for _ in derive_cache.DeriveCache(cache).load(ds.shard(entry)):
             pass
     cached = time.perf_counter() - t1
     return {"examples": n, "first_epoch_ms": 1000 * first / n, "cached_ms": 1000 * cached / n}
 
 
 def deformable_rate(kind: str, n: int, seed: int, root: Path) -> dict:
-    from contact_net.core import deformable, shards
+    from contact_net.core import dataset_format, deformable
 
     per_task = min(n, 4)
     recipes = deformable.sample_recipes(kind, np.random.default_rng(seed), max(1, -(-n // per_task)))
@@ -96,7 +96,7 @@ def deformable_rate(kind: str, n: int, seed: int, root: Path) -> dict:
         for key, value in result.stats.items():
             stats[key] = stats.get(key, 0) + value
     wall = time.perf_counter() - t0
-    files = shards.write_shard(root / kind, f"{kind}-00000", records)
+    files = dataset_format.write_shard(root / kind, f"{kind}-00000", records)
     t1 = time.perf_counter()
     for record in records:
         deformable.derive(record)

@@ -8,7 +8,7 @@ import json
 import pytest
 
 from contact_net import datagen
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format
 
 # Rope examples cost ~0.2 s each: the cheapest real generator for end-to-end runs.
 SMALL = datagen.GenerateConfig(rope=12, rope_per_object=6, deformable_task_size=3, shard_size=3, seed=4)
@@ -20,7 +20,7 @@ def _cache(tmp_path_factory, monkeypatch):
 
 
 def _shard_files(directory) -> dict[str, str]:
-    manifest = fmt.load_manifest(directory)
+    manifest = dataset_format.load_manifest(directory)
     return {name: info["sha256"] for e in manifest["shards"] for name, info in e.get("files", {}).items()}
 
 
@@ -59,7 +59,7 @@ def test_rigid_plan_uses_every_hand_and_four_scales():
 def test_full_run(uninterrupted):
     out, summary = uninterrupted
     assert summary.shards_written == 4 and summary.shards_skipped == 0
-    ds = fmt.Dataset(out)
+    ds = dataset_format.Dataset(out)
     assert ds.counts() == {"rope": summary.kept["rope"]} and summary.kept["rope"] == 12
     assert ds.verify() == []
     manifest = ds.manifest
@@ -73,11 +73,11 @@ def test_interrupted_run_resumes_to_identical_files(uninterrupted, tmp_path):
     part = datagen.generate_dataset(SMALL, tmp_path, executor=datagen.SerialExecutor(), progress=False,
                                     stop_after_shards=2)
     assert part.shards_written == 2
-    manifest = fmt.load_manifest(tmp_path)
+    manifest = dataset_format.load_manifest(tmp_path)
     assert [e["status"] for e in manifest["shards"]].count("done") == 2
     # Damage one finished shard too: the re-run must notice by checksum and redo it.
     done = next(e for e in manifest["shards"] if e["status"] == "done")
-    (tmp_path / fmt.SHARD_DIR / f"{done['name']}.jsonl.gz").write_bytes(b"garbage")
+    (tmp_path / dataset_format.SHARD_DIR / f"{done['name']}.jsonl.gz").write_bytes(b"garbage")
     rest = datagen.generate_dataset(SMALL, tmp_path, executor=datagen.SerialExecutor(), progress=False)
     assert rest.shards_skipped == 1 and rest.shards_written == 3
     assert _shard_files(tmp_path) == _shard_files(full_dir)
@@ -132,6 +132,6 @@ def test_overwrite_replaces_another_request(uninterrupted, tmp_path):
     shutil.copytree(uninterrupted[0], out)
     other = datagen.GenerateConfig(rope=3, rope_per_object=3, deformable_task_size=3, shard_size=3, seed=21)
     summary = datagen.generate_dataset(other, out, executor=datagen.SerialExecutor(), progress=False, overwrite=True)
-    assert summary.shards_written == 1 and fmt.Dataset(out).counts() == {"rope": 3}
-    assert sorted(p.name for p in (out / fmt.SHARD_DIR).iterdir()) == ["rope-00000.jsonl.gz",
+    assert summary.shards_written == 1 and dataset_format.Dataset(out).counts() == {"rope": 3}
+    assert sorted(p.name for p in (out / dataset_format.SHARD_DIR).iterdir()) == ["rope-00000.jsonl.gz",
                                                                        "rope-00000.safetensors"]

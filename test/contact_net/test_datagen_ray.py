@@ -6,14 +6,14 @@ from __future__ import annotations
 import pytest
 
 from contact_net import datagen
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format
 
 CONFIG = datagen.GenerateConfig(rigid=8, rope=6, examples_per_object=4, rope_per_object=3, deformable_task_size=3,
                                 shard_size=4, seed=2, job_seconds=0.1)
 
 
 def _files(directory) -> dict[str, str]:
-    return {name: info["sha256"] for e in fmt.load_manifest(directory)["shards"]
+    return {name: info["sha256"] for e in dataset_format.load_manifest(directory)["shards"]
             for name, info in e.get("files", {}).items()}
 
 

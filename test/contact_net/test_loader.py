@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from contact_net import datagen
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format, generators
 from contact_net.core.example import Example
 from contact_net.core.loader import ExampleStream, collate
 
@@ -30,13 +30,14 @@ def test_each_example_once_per_epoch(dataset, tmp_path):
     first = list(stream)
     assert len(first) == 10 and all(isinstance(ex, Example) for ex in first)
     assert len({ex.source for ex in first}) == 10
-    assert {ex.source for ex in first} == {fmt.derive_record(r).source for r in fmt.Dataset(dataset).records()}
+    records = dataset_format.Dataset(dataset).records()
+    assert {ex.source for ex in first} == {generators.derive_record(r).source for r in records}
     again = [ex.source for ex in ExampleStream(dataset, seed=1, shuffle_buffer=4, cache_dir=tmp_path)]
     assert again == [ex.source for ex in first]  # seeded
     stream.set_epoch(1)
     assert [ex.source for ex in stream] != again  # a new order each epoch
     ordered = [ex.source for ex in ExampleStream(dataset, shuffle=False, cache_dir=tmp_path)]
-    assert ordered == [fmt.derive_record(r).source for r in fmt.Dataset(dataset).records()]
+    assert ordered == [generators.derive_record(r).source for r in dataset_format.Dataset(dataset).records()]
 
 
 def test_second_epoch_is_served_by_the_cache(dataset, tmp_path):
@@ -44,7 +45,7 @@ def test_second_epoch_is_served_by_the_cache(dataset, tmp_path):
 
     def counting(record):
         calls.append(1)
-        return fmt.derive_record(record)
+        return generators.derive_record(record)
 
     stream = ExampleStream(dataset, seed=0, cache_dir=tmp_path / "c", derive_fn=counting)
     a = list(stream)
@@ -61,7 +62,7 @@ def test_second_epoch_is_served_by_the_cache(dataset, tmp_path):
 
 def test_workers_and_ranks_partition_the_shards(dataset):
     stream = ExampleStream(dataset, seed=3, rank=1, world_size=2, cache_dir=False)
-    all_names = {e["name"] for e in fmt.Dataset(dataset).shard_entries()}
+    all_names = {e["name"] for e in dataset_format.Dataset(dataset).shard_entries()}
     mine = [stream.assigned_shards(w, 2) for w in range(2)]
     other = ExampleStream(dataset, seed=3, rank=0, world_size=2, cache_dir=False)
     theirs = [other.assigned_shards(w, 2) for w in range(2)]

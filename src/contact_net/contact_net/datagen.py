@@ -7,7 +7,7 @@ The request becomes a *plan*: an ordered list of generator tasks (one object ins
 into shards of about ``--shard-size`` examples of one kind. Tasks run as Ray remote functions — the same
 code path on this machine (``ray.init(num_cpus=workers)``, the default) and on a cluster (``--address``) —
 batched into jobs of a few seconds each; the driver collects jobs as they finish and writes a shard as soon
-as all its jobs are in (:mod:`contact_net.core.shards`). A re-run with the same request skips the shards
+as all its jobs are in (:mod:`contact_net.core.dataset_format`). A re-run with the same request skips the shards
 the manifest lists as done (checksums verified) and finishes the rest, so an interrupted run resumes, and
 the result is byte-identical to an uninterrupted one. ``--no-ray`` runs the same jobs in this process.
 
@@ -29,7 +29,8 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format, deformable, generators, objects
+from contact_net.dataset_cli import write_card
 
 KINDS = ("rigid", "cloth", "plasticine", "rope")
 DEFAULT_HANDS = ("leap_hand", "kg3_gripper", "parallel_gripper")
@@ -145,8 +146,6 @@ def _rigid_tasks(cfg: GenerateConfig) -> list[dict[str, Any]]:
     """Rigid instances (recipe, scale, hand): every recipe at the 4 scales (seed paper, II.A), hands in turn."""
     if cfg.rigid == 0:
         return []
-    from contact_net.core import objects
-
     per = cfg.examples_per_object
     instances = math.ceil(cfg.rigid / per)
     n_scales = int(getattr(objects, "N_SCALES", 4))
@@ -169,8 +168,6 @@ def _deformable_tasks(cfg: GenerateConfig, kind: str) -> list[dict[str, Any]]:
     total = int(getattr(cfg, kind))
     if total == 0:
         return []
-    from contact_net.core import deformable
-
     per_object = int(getattr(cfg, f"{kind}_per_object"))
     recipes = deformable.sample_recipes(kind, _rng(cfg.seed, kind, 0), math.ceil(total / per_object))
     tasks = []
@@ -213,13 +210,10 @@ def make_plan(cfg: GenerateConfig) -> Plan:
 def run_job(tasks: Sequence[dict[str, Any]]) -> tuple[list[Any], float, float]:
     """Run generator tasks in order (the Ray task body); returns their GenResults and the wall and CPU seconds
     spent (on a shared machine the two differ by what other processes took)."""
-    import importlib
-
     t0, c0 = time.perf_counter(), time.process_time()
     results = []
     for task in tasks:
-        module = "contact_net.core.rigid" if task["kind"] == "rigid" else "contact_net.core.deformable"
-        results.append(importlib.import_module(module).generate(task))
+        results.append(generators.generator_module(task["kind"]).generate(task))
     return results, time.perf_counter() - t0, time.process_time() - c0
 
 
@@ -337,7 +331,7 @@ def _versions(kinds: Sequence[str]) -> dict[str, str]:
     out = {}
     for kind in kinds:
         try:
-            out[kind] = fmt.derive_version(kind)
+            out[kind] = generators.derive_version(kind)
         except ImportError:
             out[kind] = "unavailable"
     return out
@@ -351,8 +345,8 @@ def _add_stats(total: dict[str, int], stats: dict[str, int]) -> None:
 def _new_manifest(plan: Plan) -> dict[str, Any]:
     kinds = sorted({s.kind for s in plan.shards})
     return {
-        "format": fmt.FORMAT,
-        "format_version": fmt.FORMAT_VERSION,
+        "format": dataset_format.FORMAT,
+        "format_version": dataset_format.FORMAT_VERSION,
         "generator": {**_source_version(), "derive_versions": _versions(kinds)},
         "seed": plan.config.seed,
         "config": plan.config.to_json(),
@@ -384,14 +378,14 @@ def generate_dataset(cfg: GenerateConfig, out_dir: str | os.PathLike, *, executo
     """
     out = Path(out_dir)
     plan = make_plan(cfg)
-    manifest = fmt.load_manifest(out) if (out / fmt.MANIFEST).exists() else None
+    manifest = dataset_format.load_manifest(out) if (out / dataset_format.MANIFEST).exists() else None
     if manifest is not None and manifest.get("plan_sha256") != plan.sha256:
         if not overwrite:
             raise PlanMismatch(f"{out} holds a dataset of a different request (plan {manifest.get('plan_sha256')}, "
                                f"this one {plan.sha256}): use another directory or --overwrite")
         for entry in manifest.get("shards", []):  # the old set's files, and nothing else
             for name in entry.get("files", {}):
-                (out / fmt.SHARD_DIR / name).unlink(missing_ok=True)
+                (out / dataset_format.SHARD_DIR / name).unlink(missing_ok=True)
         manifest = None
     if manifest is None:
         manifest = _new_manifest(plan)
@@ -399,14 +393,14 @@ def generate_dataset(cfg: GenerateConfig, out_dir: str | os.PathLike, *, executo
     summary = RunSummary(directory=str(out))
     todo: list[ShardPlan] = []
     for shard in plan.shards:
-        if fmt.verify_shard(out, entries[shard.name]):
+        if dataset_format.verify_shard(out, entries[shard.name]):
             summary.shards_skipped += 1
         else:
             entries[shard.name].update(status="pending")
             entries[shard.name].pop("files", None)
             todo.append(shard)
     out.mkdir(parents=True, exist_ok=True)
-    fmt.write_manifest(out, manifest)
+    dataset_format.write_manifest(out, manifest)
 
     own_executor = executor is None
     if own_executor:
@@ -456,7 +450,7 @@ def generate_dataset(cfg: GenerateConfig, out_dir: str | os.PathLike, *, executo
             executor.close()
     manifest["stats"] = _manifest_stats(manifest)
     manifest["updated"] = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-    fmt.write_manifest(out, manifest)
+    dataset_format.write_manifest(out, manifest)
     summary.stats = manifest["stats"]
     summary.kept = {kind: int(s.get("kept", 0)) for kind, s in summary.stats.items()}
     return summary
@@ -469,10 +463,10 @@ def _finish_shard(out: Path, manifest: dict[str, Any], entry: dict[str, Any], jo
         for result in gen_results:
             records += result.records
             _add_stats(stats, result.stats)
-    files = fmt.write_shard(out / fmt.SHARD_DIR, entry["name"], records)
+    files = dataset_format.write_shard(out / dataset_format.SHARD_DIR, entry["name"], records)
     entry.update(status="done", count=len(records), files=files, stats=stats, elapsed_s=round(seconds, 3))
     manifest["stats"] = _manifest_stats(manifest)
-    fmt.write_manifest(out, manifest)
+    dataset_format.write_manifest(out, manifest)
 
 
 def _progress_bar(total: int, enabled: bool):
@@ -559,8 +553,6 @@ def main(argv: list[str] | None = None) -> int:
     finally:
         executor.close()
     if not args.no_card:
-        from contact_net.dataset_cli import write_card
-
         write_card(Path(args.out), render=args.render)
     kept = ", ".join(f"{kind} {n}" for kind, n in summary.kept.items())
     print(f"{args.out}: {summary.shards_written} shards written, {summary.shards_skipped} already done; "

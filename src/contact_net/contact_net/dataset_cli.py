@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format, generators
 
 # Numeric meta fields that are identifiers or bookkeeping, not parameters worth a range in the card.
 _NOT_PARAMETERS = {"seed", "cloud_seed", "task_seed", "attempt", "sim_steps"}
@@ -39,7 +39,7 @@ def _numeric_leaves(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
 
 def card_data(directory: Path) -> dict[str, Any]:
     """Everything the card reports, as JSON-able data (reads the manifest and the shards' meta lines only)."""
-    ds = fmt.Dataset(directory)
+    ds = dataset_format.Dataset(directory)
     manifest = ds.manifest
     kinds: dict[str, dict[str, Any]] = {}
     for entry in ds.shard_entries():
@@ -184,7 +184,7 @@ def render_example(example, path: Path, title: str = "") -> None:
 
 def render_examples(directory: Path, n: int, out_dir: Path) -> list[Path]:
     """``n`` example images, spread over kinds (round-robin) and over each kind's first shard."""
-    ds = fmt.Dataset(directory)
+    ds = dataset_format.Dataset(directory)
     by_kind: dict[str, list[dict[str, Any]]] = {}
     for entry in ds.shard_entries():
         by_kind.setdefault(entry["kind"], []).append(entry)
@@ -204,7 +204,7 @@ def render_examples(directory: Path, n: int, out_dir: Path) -> list[Path]:
         index = min(len(shard) - 1, (j * len(shard)) // max(1, count))
         record = shard[index]
         try:
-            example = fmt.derive_record(record)
+            example = generators.derive_record(record)
         except ImportError as exc:  # e.g. the rigid generator is not installed here
             print(f"contact_net dataset: cannot render {kind} examples: {exc}", file=sys.stderr)
             continue
@@ -243,7 +243,7 @@ def main(argv: list[str] | None = None) -> int:
             data = write_card(directory, render=4 if args.render is None else args.render)
         else:
             data = card_data(directory)
-    except fmt.FormatError as exc:
+    except dataset_format.FormatError as exc:
         print(f"contact_net dataset: {exc}", file=sys.stderr)
         return 2
     if args.json:
@@ -257,7 +257,7 @@ def main(argv: list[str] | None = None) -> int:
                   f"{k['bytes_per_example']:>7.0f} B/example  rejected {rate}  hands "
                   + ", ".join(f"{h} {n}" for h, n in k["hands"].items()))
     if args.verify:
-        bad = fmt.Dataset(directory).verify()
+        bad = dataset_format.Dataset(directory).verify()
         if bad:
             print(f"checksum mismatch or missing files: {', '.join(bad)}", file=sys.stderr)
             return 1

@@ -12,7 +12,7 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.shards import atomic_write, cache_dir
+from contact_net.core.dataset_format import atomic_write, cache_dir
 
 TIMESTEP_S = 1.0 / 240.0
 

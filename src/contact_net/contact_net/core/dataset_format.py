@@ -1,4 +1,4 @@
-"""The on-disk format of a generated set: a manifest, sharded records, and a cache of derived examples.
+"""The on-disk format of a generated set: a manifest and sharded records.
 
 A dataset directory holds what is needed to rebuild every training example anywhere (small records) and
 nothing that can be recomputed (clouds, normals, heatmaps: see :mod:`contact_net.core.record` and each
@@ -33,33 +33,25 @@ resumes only the same plan); ``shards`` (per shard: name, kind, task range ``[fi
 ``"done"`` or ``"pending"``, record count, per file bytes and sha256, the generator counters, elapsed
 seconds); ``stats`` (counters summed per kind over done shards). Written atomically after every shard.
 
-Derived-example cache
----------------------
-``derive`` results of a whole shard are stored once, as one safetensors file in the same flat layout
-(fields of :class:`~contact_net.core.example.Example`; strings in the metadata), under
-``<cache>/derived/<shard sha256[:24]>-<derive versions hash>.safetensors``. The key is the hash of the
-shard's bytes, i.e. of its records, so it is a record-content key at shard granularity; a change of a
-generator's ``DERIVE_VERSION`` gives new keys. ``<cache>`` is ``$CONTACT_NET_CACHE``, else
-``$XDG_CACHE_HOME/contact_net``, else ``~/.cache/contact_net``.
+The cache of derived examples is :mod:`contact_net.core.derive_cache`; the generators that write and
+derive records by kind are :mod:`contact_net.core.generators`.
 """
 
 from __future__ import annotations
 
-import contextlib
 import gzip
 import hashlib
 import io
 import json
 import os
 import tempfile
-from collections.abc import Callable, Iterable, Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from contact_net.core.example import Example
 from contact_net.core.record import Record
 
 FORMAT = "contact_net.dataset"
@@ -68,7 +60,6 @@ CACHE_ENV = "CONTACT_NET_CACHE"
 SHARD_DIR = "shards"
 MANIFEST = "manifest.json"
 _META_KEY = "contact_net"
-_EXAMPLE_STRINGS = ("object_type", "hand", "source")
 
 
 class FormatError(ValueError):
@@ -158,7 +149,7 @@ _ST_DTYPES = {"F16": "<f2", "F32": "<f4", "F64": "<f8", "I8": "i1", "I16": "<i2"
               "U8": "u1", "U16": "<u2", "U32": "<u4", "U64": "<u8", "BOOL": "?"}
 
 
-def _safetensors_bytes(tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> bytes:
+def safetensors_bytes(tensors: dict[str, np.ndarray], meta: dict[str, Any]) -> bytes:
     from safetensors.numpy import save
 
     # Sorted tensors and a single metadata key: safetensors' output is then byte-for-byte deterministic.
@@ -224,8 +215,8 @@ def write_shard(directory: Path, name: str, records: Sequence[Record]) -> dict[s
     """Write the shard ``name`` under ``directory`` (atomically) and return its files' bytes and sha256."""
     directory = Path(directory)
     arrays_name, meta_name = shard_files(name)
-    arrays = _safetensors_bytes(pack([r.arrays for r in records]),
-                                {"format": FORMAT, "format_version": FORMAT_VERSION, "count": len(records)})
+    arrays = safetensors_bytes(pack([r.arrays for r in records]),
+                               {"format": FORMAT, "format_version": FORMAT_VERSION, "count": len(records)})
     lines = "".join(json.dumps({"kind": r.kind, "meta": r.meta}, sort_keys=True, separators=(",", ":"),
                                default=_json_default) + "\n" for r in records)
     meta = _gzip_bytes(lines)
@@ -356,84 +347,6 @@ class Dataset:
     def verify(self) -> list[str]:
         """Names of done shards whose files are missing or do not match their checksums."""
         return [e["name"] for e in self.shard_entries() if not verify_shard(self.directory, e)]
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Deriving examples, with a cache
-# ---------------------------------------------------------------------------------------------------------------
-
-
-def _generator_module(kind: str):
-    import importlib
-
-    if kind == "rigid":
-        return importlib.import_module("contact_net.core.rigid")
-    from contact_net.core import deformable
-
-    if kind in deformable.KINDS:
-        return deformable
-    raise KeyError(f"no generator for record kind {kind!r}")
-
-
-def derive_version(kind: str) -> str:
-    module = _generator_module(kind)
-    return str(getattr(module, "DERIVE_VERSION", getattr(module, "GENERATOR_VERSION", "unversioned")))
-
-
-def derive_record(record: Record) -> Example:
-    """The :class:`Example` of a record, by its kind's generator (no cache)."""
-    return _generator_module(record.kind).derive(record)
-
-
-def _example_from_arrays(arrays: dict[str, np.ndarray], strings: Sequence[str]) -> Example:
-    return Example(**dict(zip(_EXAMPLE_STRINGS, strings)), **arrays)
-
-
-class DerivedShard:
-    """The examples of one shard, memory-mapped from the derived cache (built on first use)."""
-
-    def __init__(self, path: Path):
-        self.path = Path(path)
-        self._arrays = PackedArrays(self.path)
-        self._strings: list[list[str]] = self._arrays.meta["strings"]
-
-    def __len__(self) -> int:
-        return len(self._arrays)
-
-    def __getitem__(self, i: int) -> Example:
-        return _example_from_arrays(self._arrays.get(i), self._strings[i])
-
-    def __iter__(self) -> Iterator[Example]:
-        return (self[i] for i in range(len(self)))
-
-
-class DeriveCache:
-    """``derive`` results per shard, stored once under ``<cache>/derived`` (see the module docstring)."""
-
-    def __init__(self, directory: str | os.PathLike | None = None,
-                 derive_fn: Callable[[Record], Example] = derive_record):
-        self.directory = Path(directory) if directory is not None else cache_dir() / "derived"
-        self.derive_fn = derive_fn
-
-    def path_for(self, shard: Shard) -> Path:
-        versions = sorted({(k, derive_version(k)) for k in set(shard.kinds())}) if len(shard) else []
-        vkey = hashlib.sha256(json.dumps(versions).encode()).hexdigest()[:8]
-        return self.directory / f"{shard.digest()[:24]}-{vkey}.safetensors"
-
-    def load(self, shard: Shard) -> DerivedShard:
-        path = self.path_for(shard)
-        if path.exists():
-            with contextlib.suppress(FormatError, OSError, ValueError, KeyError):
-                derived = DerivedShard(path)
-                if len(derived) == len(shard):
-                    return derived
-        examples = [self.derive_fn(record) for record in shard]
-        strings = [[getattr(ex, s) for s in _EXAMPLE_STRINGS] for ex in examples]
-        data = _safetensors_bytes(pack([ex.arrays() for ex in examples]),
-                                  {"format": FORMAT + ".derived", "format_version": FORMAT_VERSION,
-                                   "count": len(examples), "strings": strings})
-        atomic_write(path, data)
-        return DerivedShard(path)
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ import json
 import numpy as np
 import pytest
 
-from contact_net.core import shards as fmt
+from contact_net.core import dataset_format, derive_cache
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
 
@@ -41,8 +41,8 @@ def _bits(a: np.ndarray) -> tuple:
 
 def test_round_trip_is_bit_identical(tmp_path):
     records = _records()
-    files = fmt.write_shard(tmp_path, "cloth-00000", records)
-    back = fmt.read_shard(tmp_path, "cloth-00000")
+    files = dataset_format.write_shard(tmp_path, "cloth-00000", records)
+    back = dataset_format.read_shard(tmp_path, "cloth-00000")
     assert len(back) == len(records)
     for a, b in zip(records, back):
         assert (a.kind, json.dumps(a.meta, sort_keys=True)) == (b.kind, json.dumps(b.meta, sort_keys=True))
@@ -50,23 +50,23 @@ def test_round_trip_is_bit_identical(tmp_path):
         for name in a.arrays:
             assert _bits(a.arrays[name]) == _bits(b.arrays[name]), name
     for name, info in files.items():
-        assert fmt.sha256_file(tmp_path / name) == info["sha256"]
+        assert dataset_format.sha256_file(tmp_path / name) == info["sha256"]
         assert (tmp_path / name).stat().st_size == info["bytes"]
 
 
 def test_shard_bytes_depend_only_on_records(tmp_path):
     records = _records(5, seed=3)
-    a = fmt.write_shard(tmp_path / "a", "rope-00000", records)
+    a = dataset_format.write_shard(tmp_path / "a", "rope-00000", records)
     shuffled = [Record(r.kind, dict(reversed(list(r.meta.items()))), dict(reversed(list(r.arrays.items()))))
                 for r in records]
-    b = fmt.write_shard(tmp_path / "b", "rope-00000", shuffled)
+    b = dataset_format.write_shard(tmp_path / "b", "rope-00000", shuffled)
     assert a == b
 
 
 def test_shard_is_memory_mapped_and_lazy(tmp_path):
     records = _records(4)
-    fmt.write_shard(tmp_path, "x-00000", records)
-    shard = fmt.Shard(tmp_path, "x-00000")
+    dataset_format.write_shard(tmp_path, "x-00000", records)
+    shard = dataset_format.Shard(tmp_path, "x-00000")
     assert len(shard) == 4 and shard.kinds() == [r.kind for r in records]
     r2 = shard[2]
     assert _bits(r2.arrays["nodes"]) == _bits(records[2].arrays["nodes"])
@@ -76,46 +76,47 @@ def test_shard_is_memory_mapped_and_lazy(tmp_path):
 def test_inconsistent_arrays_are_refused(tmp_path):
     bad = [Record("rigid", {}, {"a": np.zeros(3, np.float32)}),
            Record("rigid", {}, {"a": np.zeros((1, 3), np.float32)})]
-    with pytest.raises(fmt.FormatError, match="ndim"):
-        fmt.write_shard(tmp_path, "bad", bad)
-    with pytest.raises(fmt.FormatError, match="reserved"):
-        fmt.write_shard(tmp_path, "bad", [Record("rigid", {}, {"a.index": np.zeros(1)})])
+    with pytest.raises(dataset_format.FormatError, match="ndim"):
+        dataset_format.write_shard(tmp_path, "bad", bad)
+    with pytest.raises(dataset_format.FormatError, match="reserved"):
+        dataset_format.write_shard(tmp_path, "bad", [Record("rigid", {}, {"a.index": np.zeros(1)})])
 
 
 def _dataset(tmp_path, records):
-    files = fmt.write_shard(tmp_path / fmt.SHARD_DIR, "cloth-00000", records)
-    manifest = {"format": fmt.FORMAT, "format_version": fmt.FORMAT_VERSION, "seed": 0, "config": {},
+    files = dataset_format.write_shard(tmp_path / dataset_format.SHARD_DIR, "cloth-00000", records)
+    manifest = {"format": dataset_format.FORMAT, "format_version": dataset_format.FORMAT_VERSION, "seed": 0,
+                "config": {},
                 "tasks": [{"kind": "cloth", "seed": 1, "count": len(records)}],
                 "shards": [{"name": "cloth-00000", "kind": "cloth", "tasks": [0, 1], "status": "done",
                             "count": len(records), "files": files, "stats": {"attempted": 9, "kept": len(records)}}],
                 "stats": {}}
-    fmt.write_manifest(tmp_path, manifest)
+    dataset_format.write_manifest(tmp_path, manifest)
     return manifest
 
 
 def test_manifest_round_trip_and_checksums(tmp_path):
     records = _records(3)
     manifest = _dataset(tmp_path, records)
-    loaded = fmt.load_manifest(tmp_path)
+    loaded = dataset_format.load_manifest(tmp_path)
     assert loaded == json.loads(json.dumps(manifest))
-    ds = fmt.Dataset(tmp_path)
+    ds = dataset_format.Dataset(tmp_path)
     assert ds.counts() == {"cloth": 3} and len(ds) == 3 and ds.verify() == []
     assert len(list(ds.records())) == 3
     # Damage one byte of the arrays file: the checksum catches it.
-    path = tmp_path / fmt.SHARD_DIR / "cloth-00000.safetensors"
+    path = tmp_path / dataset_format.SHARD_DIR / "cloth-00000.safetensors"
     data = bytearray(path.read_bytes())
     data[-1] ^= 0xFF
     path.write_bytes(bytes(data))
     assert ds.verify() == ["cloth-00000"]
-    assert not fmt.verify_shard(tmp_path, loaded["shards"][0])
+    assert not dataset_format.verify_shard(tmp_path, loaded["shards"][0])
 
 
 def test_foreign_directory_is_refused(tmp_path):
-    with pytest.raises(fmt.FormatError, match="manifest"):
-        fmt.Dataset(tmp_path)
+    with pytest.raises(dataset_format.FormatError, match="manifest"):
+        dataset_format.Dataset(tmp_path)
     (tmp_path / "manifest.json").write_text(json.dumps({"format": "something else"}))
-    with pytest.raises(fmt.FormatError, match="format"):
-        fmt.Dataset(tmp_path)
+    with pytest.raises(dataset_format.FormatError, match="format"):
+        dataset_format.Dataset(tmp_path)
 
 
 def _fake_example(record: Record) -> Example:
@@ -133,20 +134,20 @@ def _fake_example(record: Record) -> Example:
 
 
 def test_derive_cache_is_built_once_and_exact(tmp_path, monkeypatch):
-    monkeypatch.setattr(fmt, "derive_version", lambda kind: "test-1")
+    monkeypatch.setattr(derive_cache, "derive_version", lambda kind: "test-1")
     records = _records(3)
     _dataset(tmp_path / "ds", records)
-    shard = fmt.Dataset(tmp_path / "ds").shard("cloth-00000")
+    shard = dataset_format.Dataset(tmp_path / "ds").shard("cloth-00000")
     calls = []
 
     def derive(record):
         calls.append(record.meta["seed"])
         return _fake_example(record)
 
-    cache = fmt.DeriveCache(tmp_path / "cache", derive)
+    cache = derive_cache.DeriveCache(tmp_path / "cache", derive)
     first = list(cache.load(shard))
     assert len(calls) == 3
-    second = list(fmt.DeriveCache(tmp_path / "cache", derive).load(shard))
+    second = list(derive_cache.DeriveCache(tmp_path / "cache", derive).load(shard))
     assert len(calls) == 3  # served from the cache file
     for a, b, r in zip(first, second, records):
         ref = _fake_example(r)
