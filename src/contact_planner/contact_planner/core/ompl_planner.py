@@ -21,6 +21,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contact_planner.core.geometry import rotation_angle
+
 _OMPL = None
 _MOTION_VALIDATOR = None
 
@@ -171,8 +173,6 @@ class GeodesicSetup:
     def __init__(self, bounds_lo, bounds_hi, validator, start: np.ndarray, goal: np.ndarray, radius_m: float,
                  range_m: float = 0.0) -> None:
         ob, _og, _ = ompl_modules()
-        from contact_planner.core.geometry import rotation_angle
-
         self.start, self.goal = np.asarray(start, dtype=np.float64), np.asarray(goal, dtype=np.float64)
         theta = float(rotation_angle(self.start[3:], self.goal[3:]))
         self.span = max(radius_m * theta, 1e-9)

@@ -25,6 +25,7 @@ import numpy as np
 
 from contact_common.errors import ContactError
 from contact_planner.core.collision import CollisionChecker, FclCollisionChecker, ObjectModel, SceneModel
+from contact_planner.core.deadline import Deadline
 from contact_planner.core.geometry import densify, rotation_angle
 from contact_planner.core.motion import ClearanceMotionValidator, SampledMotionValidator
 from contact_planner.core.ompl_planner import GeodesicSetup, OmplSetup, seed_ompl
@@ -143,162 +144,213 @@ class ObjectTrajectoryPlanner:
 
     def plan(self, problem: PlanningProblem) -> PlanResult:
         c = self.config
-        t0 = time.perf_counter()
-        budget = problem.planning_time_s or c.default_planning_time_s
-        deadline = t0 + budget
-        stats: dict = {}
-
-        def out_of_time(stage: str) -> None:
-            if time.perf_counter() > deadline:
-                raise ContactError("TIMEOUT", f"the {budget:g} s budget ran out while {stage}")
-
+        deadline = Deadline(problem.planning_time_s or c.default_planning_time_s, c.postprocess_reserve_s)
         problem, dropped = validate(problem, max_repair_translation_m=c.repair_max_translation_m,
                                     allow_empty_scene=c.allow_empty_scene)
-        step_t = problem.max_translation_step_m or c.default_translation_step_m
-        step_r = problem.max_rotation_step_rad or c.default_rotation_step_rad
-        out_of_time("validating the request")
+        deadline.check("validating the request")
 
         tb = time.perf_counter()
         obj, scene, checker, validator = self.build(problem)
-        stats.update(
+        stats: dict = dict(
             build_s=time.perf_counter() - tb, object_points=len(obj.points), spheres=obj.n_spheres,
             scene_points_in=len(problem.scene_points) + dropped, scene_points_used=len(scene.points),
             scene_nonfinite_dropped=dropped, scene_downsample_voxel_m=scene.downsample_voxel_m,
             motion_resolution_m=validator.resolution_m, backend=c.collision_backend,
         )
-        out_of_time("building the collision representations")
+        deadline.check("building the collision representations")
 
-        start = problem.start
-        if not validator.state_valid(start):
-            clearance = float(checker.clearance(start[None], validator.threshold)[0]) if checker.provides_clearance \
-                else float("nan")
-            detail = f" (closest object point {clearance + c.margin_m:.4g} m from the scene)" \
-                if math.isfinite(clearance) else ""
-            raise ContactError("START_IN_COLLISION", f"the start pose is closer than margin {c.margin_m:g} m + "
-                               f"{validator.threshold:.3g} m to the obstacle cloud{detail}")
+        self._check_start(problem.start, checker, validator)
+        repairs = self._repair_waypoints(problem, obj, validator, deadline)
+        search = _SegmentSearch(c, problem, obj, checker, validator)
+        vertices, wp_vertex = search.connect_all(problem.start, repairs.poses, deadline)
 
+        dense, index = densify(np.asarray(vertices), problem.max_translation_step_m or c.default_translation_step_m,
+                               problem.max_rotation_step_rad or c.default_rotation_step_rad)
+        self._recheck(dense, obj, scene, validator)
+        times = time_parameterize(dense, c.limits) if len(dense) > 1 else np.zeros(1)
+        elapsed = deadline.elapsed()
+        stats.update(search.stats(checker, validator), vertices=len(vertices), poses=len(dense),
+                     duration_s=float(times[-1]))
+        notes = [f"{len(dense)} poses over {times[-1]:.2f} s, {len(repairs.poses)} waypoint(s) ({search.direct} "
+                 f"direct, {search.searched} searched) in {elapsed * 1e3:.1f} ms"]
+        notes += _input_notes(repairs, dropped, scene)
+        return PlanResult(
+            poses=dense, times=times, waypoint_indices=index[np.asarray(wp_vertex, dtype=np.int64)],
+            reached=np.asarray(repairs.poses), repaired=repairs.repaired, repair_translation_m=repairs.translation_m,
+            repair_rotation_rad=repairs.rotation_rad, planning_time_s=elapsed, message="; ".join(notes), stats=stats,
+        )
+
+    # ------------------------------------------------------------------ the request's steps
+
+    def _check_start(self, start: np.ndarray, checker, validator) -> None:
+        """``START_IN_COLLISION`` when the start pose is not valid."""
+        if validator.state_valid(start):
+            return
+        c = self.config
+        clearance = float(checker.clearance(start[None], validator.threshold)[0]) if checker.provides_clearance \
+            else float("nan")
+        detail = f" (closest object point {clearance + c.margin_m:.4g} m from the scene)" \
+            if math.isfinite(clearance) else ""
+        raise ContactError("START_IN_COLLISION", f"the start pose is closer than margin {c.margin_m:g} m + "
+                           f"{validator.threshold:.3g} m to the obstacle cloud{detail}")
+
+    def _repair_waypoints(self, problem: PlanningProblem, obj: ObjectModel, validator,
+                          deadline: Deadline) -> _Repairs:
+        """Each waypoint, or a valid pose near it (``WAYPOINT_UNREACHABLE`` when there is none)."""
+        c = self.config
         rng = np.random.default_rng(c.seed)
-        reached, repaired, moved_t, moved_r = [], [], [], []
+        poses, repaired, moved_t, moved_r = [], [], [], []
         n_wp = len(problem.waypoints)
         for i, wp in enumerate(problem.waypoints):
-            name = "the goal (last waypoint)" if i == n_wp - 1 else f"waypoint {i}"
+            name = _waypoint_name(i, n_wp)
             fix = repair_waypoint(
                 wp, problem.bounds_lo, problem.bounds_hi, validator.states_valid, obj.radius_m, rng,
                 max_translation_m=c.repair_max_translation_m, max_rotation_rad=c.repair_max_rotation_rad,
                 rings=c.repair_rings, samples_per_ring=c.repair_samples_per_ring, name=name,
             )
-            reached.append(fix.pose)
+            poses.append(fix.pose)
             repaired.append(fix.repaired)
             moved_t.append(fix.translation_m)
             moved_r.append(fix.rotation_rad)
-            out_of_time(f"repairing {name}")
+            deadline.check(f"repairing {name}")
+        return _Repairs(poses, np.asarray(repaired, dtype=bool), np.asarray(moved_t), np.asarray(moved_r))
 
-        seed_ompl(c.seed)
-        # The search runs on the sphere tree alone (a conservative clearance: what it accepts is valid), and only
-        # when that finds nothing on the exact point clearance, which can use the last few millimetres.
-        search = validator
-        if c.search_checker == "spheres" and isinstance(checker, CollisionChecker):
-            search = ClearanceMotionValidator(checker.coarse(), obj.radius_m, validator.resolution_m)
-        setups: dict[int, OmplSetup] = {}
-
-        def setup_for(v) -> OmplSetup:
-            if id(v) not in setups:
-                setups[id(v)] = OmplSetup(problem.bounds_lo, problem.bounds_hi, v, c.rrt_range_m,
-                                          c.rotation_weight or 2.0 * obj.radius_m)
-            return setups[id(v)]
-
-        attempts = []  # (space, validator, share of the time left)
-        if c.geodesic_first:
-            attempts.append(("geodesic", search, c.geodesic_time_fraction))
-        attempts.append(("se3", search, 1.0 if search is validator else c.coarse_time_fraction))
-        if search is not validator:
-            attempts.append(("se3", validator, 1.0))
-        vertices = [start]
-        wp_vertex = []
-        direct = searched = geodesic = exact_searches = 0
-        planner_s = simplify_s = 0.0
-        prev = start
-        for i, goal in enumerate(reached):
-            name = "the goal (last waypoint)" if i == n_wp - 1 else f"waypoint {i}"
-            if _same_pose(prev, goal):
-                wp_vertex.append(len(vertices) - 1)
-                continue
-            if c.try_direct_motion and (search.check(prev, goal) or (search is not validator
-                                                                     and validator.check(prev, goal))):
-                segment = np.array([prev, goal])
-                direct += 1
-            else:
-                if deadline - time.perf_counter() - c.postprocess_reserve_s <= 0:
-                    raise ContactError("TIMEOUT", f"the {budget:g} s budget ran out before planning to {name}")
-                segment, took, used = None, 0.0, validator
-                for space, v, share in attempts:
-                    left = deadline - time.perf_counter() - c.postprocess_reserve_s
-                    if left <= 0:
-                        break
-                    if space == "geodesic":
-                        geo = GeodesicSetup(problem.bounds_lo, problem.bounds_hi, v, prev, goal, obj.radius_m,
-                                            c.rrt_range_m)
-                        segment, spent = geo.solve(share * left)
-                    else:
-                        segment, spent = setup_for(v).solve(prev, goal, share * left)
-                    took += spent
-                    if segment is not None:
-                        used = v
-                        geodesic += space == "geodesic"
-                        exact_searches += v is validator and search is not validator
-                        break
-                planner_s += took
-                searched += 1
-                if segment is None:
-                    raise ContactError("WAYPOINT_UNREACHABLE",
-                                       f"RRT-Connect found no collision-free path to {name} within {took:.3g} s")
-                if c.simplify:
-                    ts = time.perf_counter()
-                    simpler = setup_for(used).simplify(segment, smooth_steps=c.smooth_steps)
-                    if used.check_path(simpler) == -1:
-                        segment = simpler
-                    simplify_s += time.perf_counter() - ts
-            for pose in segment[1:]:
-                if not _same_pose(vertices[-1], pose):
-                    vertices.append(pose)
-            wp_vertex.append(len(vertices) - 1)
-            prev = goal
-
-        verts = np.asarray(vertices)
-        dense, index = densify(verts, step_t, step_r)
+    def _recheck(self, dense: np.ndarray, obj: ObjectModel, scene: SceneModel, validator) -> None:
+        """Every dense pose and motion re-checked (exactly, for fcl); a failure is a bug, not bad input."""
+        c = self.config
         if c.collision_backend == "fcl":
             recheck = SampledMotionValidator(FclCollisionChecker(obj, scene, c.margin_m, extra_m=0.0), obj.radius_m,
                                              validator.resolution_m, threshold=0.0)
         else:
             recheck = validator
         bad = recheck.check_path(dense)
-        if bad != -1:  # every dense motion lies on a validated one: this is a bug, not bad input
+        if bad != -1:  # every dense motion lies on a validated one
             raise ContactError("INTERNAL_ERROR", f"dense re-check failed at pose {bad} of {len(dense)}")
-        times = time_parameterize(dense, c.limits) if len(dense) > 1 else np.zeros(1)
-        elapsed = time.perf_counter() - t0
-        stats.update(
-            checks=checker.checks + (search.checker.checks if search is not validator else 0),
-            motions=validator.motions + (search.motions if search is not validator else 0),
-            segments_direct=direct, segments_searched=searched, segments_geodesic=geodesic,
-            segments_exact_search=exact_searches,
-            planner_s=planner_s, simplify_s=simplify_s, vertices=len(verts), poses=len(dense),
-            duration_s=float(times[-1]),
+
+
+@dataclass
+class _Repairs:
+    """The poses used for the waypoints and how far each was moved to be valid."""
+
+    poses: list[np.ndarray]
+    repaired: np.ndarray  # (W,) bool
+    translation_m: np.ndarray  # (W,)
+    rotation_rad: np.ndarray  # (W,)
+
+
+class _SegmentSearch:
+    """Connects consecutive poses: the straight motion when it is valid, else OMPL searches in turn, then OMPL's
+    simplifier; counts what it did.
+
+    The search runs on the sphere tree alone (a conservative clearance: what it accepts is valid), and only when
+    that finds nothing on the exact point clearance, which can use the last few millimetres.
+    """
+
+    def __init__(self, config: PlannerConfig, problem: PlanningProblem, obj: ObjectModel, checker, validator) -> None:
+        c = self.config = config
+        self.problem, self.obj, self.validator = problem, obj, validator
+        seed_ompl(c.seed)
+        self.search = validator
+        if c.search_checker == "spheres" and isinstance(checker, CollisionChecker):
+            self.search = ClearanceMotionValidator(checker.coarse(), obj.radius_m, validator.resolution_m)
+        self.attempts = []  # (space, validator, share of the time left)
+        if c.geodesic_first:
+            self.attempts.append(("geodesic", self.search, c.geodesic_time_fraction))
+        self.attempts.append(("se3", self.search, 1.0 if self.search is validator else c.coarse_time_fraction))
+        if self.search is not validator:
+            self.attempts.append(("se3", validator, 1.0))
+        self._setups: dict[int, OmplSetup] = {}
+        self.direct = self.searched = self.geodesic = self.exact_searches = 0
+        self.planner_s = self.simplify_s = 0.0
+
+    def connect_all(self, start: np.ndarray, goals: list[np.ndarray],
+                    deadline: Deadline) -> tuple[list[np.ndarray], list[int]]:
+        """The path's vertices from ``start`` through every goal, and the vertex index where each goal is reached."""
+        vertices = [start]
+        wp_vertex = []
+        prev = start
+        for i, goal in enumerate(goals):
+            if _same_pose(prev, goal):
+                wp_vertex.append(len(vertices) - 1)
+                continue
+            for pose in self.connect(prev, goal, _waypoint_name(i, len(goals)), deadline)[1:]:
+                if not _same_pose(vertices[-1], pose):
+                    vertices.append(pose)
+            wp_vertex.append(len(vertices) - 1)
+            prev = goal
+        return vertices, wp_vertex
+
+    def connect(self, prev: np.ndarray, goal: np.ndarray, name: str, deadline: Deadline) -> np.ndarray:
+        """A valid segment (k, 7) from ``prev`` to ``goal``; ``TIMEOUT`` / ``WAYPOINT_UNREACHABLE`` otherwise."""
+        c, search, validator = self.config, self.search, self.validator
+        if c.try_direct_motion and (search.check(prev, goal) or (search is not validator
+                                                                 and validator.check(prev, goal))):
+            self.direct += 1
+            return np.array([prev, goal])
+        if deadline.search_left() <= 0:
+            raise ContactError("TIMEOUT", f"the {deadline.budget_s:g} s budget ran out before planning to {name}")
+        segment, took, used = None, 0.0, validator
+        for space, v, share in self.attempts:
+            left = deadline.search_left()
+            if left <= 0:
+                break
+            if space == "geodesic":
+                geo = GeodesicSetup(self.problem.bounds_lo, self.problem.bounds_hi, v, prev, goal, self.obj.radius_m,
+                                    c.rrt_range_m)
+                segment, spent = geo.solve(share * left)
+            else:
+                segment, spent = self._setup_for(v).solve(prev, goal, share * left)
+            took += spent
+            if segment is not None:
+                used = v
+                self.geodesic += space == "geodesic"
+                self.exact_searches += v is validator and search is not validator
+                break
+        self.planner_s += took
+        self.searched += 1
+        if segment is None:
+            raise ContactError("WAYPOINT_UNREACHABLE",
+                               f"RRT-Connect found no collision-free path to {name} within {took:.3g} s")
+        if c.simplify:
+            ts = time.perf_counter()
+            simpler = self._setup_for(used).simplify(segment, smooth_steps=c.smooth_steps)
+            if used.check_path(simpler) == -1:
+                segment = simpler
+            self.simplify_s += time.perf_counter() - ts
+        return segment
+
+    def _setup_for(self, v) -> OmplSetup:
+        if id(v) not in self._setups:
+            self._setups[id(v)] = OmplSetup(self.problem.bounds_lo, self.problem.bounds_hi, v, self.config.rrt_range_m,
+                                            self.config.rotation_weight or 2.0 * self.obj.radius_m)
+        return self._setups[id(v)]
+
+    def stats(self, checker, validator) -> dict:
+        coarse = self.search is not validator
+        return dict(
+            checks=checker.checks + (self.search.checker.checks if coarse else 0),
+            motions=validator.motions + (self.search.motions if coarse else 0),
+            segments_direct=self.direct, segments_searched=self.searched, segments_geodesic=self.geodesic,
+            segments_exact_search=self.exact_searches, planner_s=self.planner_s, simplify_s=self.simplify_s,
         )
-        repaired_arr = np.asarray(repaired, dtype=bool)
-        notes = [f"{len(dense)} poses over {times[-1]:.2f} s, {n_wp} waypoint(s) ({direct} direct, {searched} "
-                 f"searched) in {elapsed * 1e3:.1f} ms"]
-        for i in np.flatnonzero(repaired_arr):
-            notes.append(f"waypoint {i} repaired: moved {moved_t[i]:.4f} m, turned {moved_r[i]:.4f} rad")
-        if dropped:
-            notes.append(f"{dropped} non-finite obstacle points dropped")
-        if scene.downsample_voxel_m:
-            notes.append(f"scene downsampled to {len(scene.points)} points ({scene.downsample_voxel_m * 1e3:.1f} mm "
-                         "voxels, counted into the margin)")
-        return PlanResult(
-            poses=dense, times=times, waypoint_indices=index[np.asarray(wp_vertex, dtype=np.int64)],
-            reached=np.asarray(reached), repaired=repaired_arr, repair_translation_m=np.asarray(moved_t),
-            repair_rotation_rad=np.asarray(moved_r), planning_time_s=elapsed, message="; ".join(notes), stats=stats,
-        )
+
+
+def _waypoint_name(i: int, n_waypoints: int) -> str:
+    return "the goal (last waypoint)" if i == n_waypoints - 1 else f"waypoint {i}"
+
+
+def _input_notes(repairs: _Repairs, dropped: int, scene: SceneModel) -> list[str]:
+    """The result message's notes on what was changed in the input: repaired waypoints, dropped or merged points."""
+    notes = []
+    for i in np.flatnonzero(repairs.repaired):
+        notes.append(f"waypoint {i} repaired: moved {repairs.translation_m[i]:.4f} m, "
+                     f"turned {repairs.rotation_rad[i]:.4f} rad")
+    if dropped:
+        notes.append(f"{dropped} non-finite obstacle points dropped")
+    if scene.downsample_voxel_m:
+        notes.append(f"scene downsampled to {len(scene.points)} points ({scene.downsample_voxel_m * 1e3:.1f} mm "
+                     "voxels, counted into the margin)")
+    return notes
 
 
 def _same_pose(a: np.ndarray, b: np.ndarray) -> bool:

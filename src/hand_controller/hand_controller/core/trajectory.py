@@ -274,6 +274,31 @@ def validate_trajectory(
     """
     names = [str(n) for n in joint_names]
     controller = [str(n) for n in controller_joints]
+    _check_joint_names(names, controller)
+    if len(points) == 0:
+        raise TrajectoryError(INVALID_GOAL, "empty trajectory: no points")
+    times, positions, velocities, accelerations, efforts = _read_points(points, len(names))
+
+    # Reorder every column to the controller's joint order.
+    order = [names.index(c) for c in controller]
+    positions = positions[:, order]
+    velocities = None if velocities is None else velocities[:, order]
+    accelerations = None if accelerations is None else accelerations[:, order]
+    efforts = None if efforts is None else efforts[:, order]
+    names = controller
+
+    if limits is not None:
+        vmax = _check_point_limits(names, positions, velocities, efforts, limits)
+        _check_mean_velocities(names, times, positions, vmax, start_state)
+    if start_state is not None and times[0] == 0.0:
+        _check_starts_at_state(names, positions[0], start_state, start_tolerance)
+    if velocities is not None and not allow_nonzero_end_velocity:
+        _check_ends_at_rest(names, velocities[-1])
+    return Trajectory(tuple(names), times, positions, velocities, accelerations, efforts)
+
+
+def _check_joint_names(names: list[str], controller: list[str]) -> None:
+    """INVALID_JOINTS unless ``names`` are the controller's joints, each once, in any order."""
     if not names:
         raise TrajectoryError(INVALID_JOINTS, "the trajectory names no joints")
     seen: set[str] = set()
@@ -293,10 +318,12 @@ def validate_trajectory(
         raise TrajectoryError(
             INVALID_JOINTS, f"the trajectory must command every joint of the controller; missing: {', '.join(missing)}"
         )
-    if len(points) == 0:
-        raise TrajectoryError(INVALID_GOAL, "empty trajectory: no points")
 
-    n = len(names)
+
+def _read_points(points: Sequence[Any], n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray | None,
+                                                          np.ndarray | None, np.ndarray | None]:
+    """``(times, positions, velocities, accelerations, efforts)`` of the points, in the trajectory's joint order;
+    times finite, non-negative and strictly increasing; an optional field is None when no point has it."""
     times = np.empty(len(points))
     pos_rows, vel_rows, acc_rows, eff_rows = [], [], [], []
     for i, point in enumerate(points):
@@ -314,89 +341,91 @@ def validate_trajectory(
         vel_rows.append(_vector(i, "velocities", getattr(point, "velocities", None), n, optional=True))
         acc_rows.append(_vector(i, "accelerations", getattr(point, "accelerations", None), n, optional=True))
         eff_rows.append(_vector(i, "effort", getattr(point, "effort", None), n, optional=True))
+    return times, np.stack(pos_rows), _stack(vel_rows, n), _stack(acc_rows, n), _stack(eff_rows, n)
 
-    # Reorder every column to the controller's joint order.
-    order = [names.index(c) for c in controller]
-    positions = np.stack(pos_rows)[:, order]
-    velocities = _stack(vel_rows, n)
-    accelerations = _stack(acc_rows, n)
-    efforts = _stack(eff_rows, n)
-    velocities = None if velocities is None else velocities[:, order]
-    accelerations = None if accelerations is None else accelerations[:, order]
-    efforts = None if efforts is None else efforts[:, order]
-    names = controller
 
-    if limits is not None:
-        lower = np.array([limits[j].lower if j in limits else -math.inf for j in names])
-        upper = np.array([limits[j].upper if j in limits else math.inf for j in names])
-        vmax = np.array([limits[j].velocity if j in limits else math.inf for j in names])
-        emax = np.array([limits[j].effort if j in limits else math.inf for j in names])
-        for i in range(len(times)):
-            below = positions[i] < lower - _LIMIT_EPS
-            above = positions[i] > upper + _LIMIT_EPS
-            if below.any() or above.any():
-                j = int(np.flatnonzero(below | above)[0])
-                raise TrajectoryError(
-                    INVALID_GOAL,
-                    f"point {i}: {names[j]} position {positions[i, j]:.6g} is outside its limits "
-                    f"[{lower[j]:.6g}, {upper[j]:.6g}]",
-                )
-            if velocities is not None and not np.isnan(velocities[i]).all():
-                over = np.abs(velocities[i]) > vmax + _LIMIT_EPS
-                if over.any():
-                    j = int(np.flatnonzero(over)[0])
-                    raise TrajectoryError(
-                        INVALID_GOAL,
-                        f"point {i}: {names[j]} velocity {velocities[i, j]:.6g} exceeds its limit {vmax[j]:.6g}",
-                    )
-            if efforts is not None and not np.isnan(efforts[i]).all():
-                over = np.abs(efforts[i]) > emax + _LIMIT_EPS
-                if over.any():
-                    j = int(np.flatnonzero(over)[0])
-                    raise TrajectoryError(
-                        INVALID_GOAL,
-                        f"point {i}: {names[j]} effort {efforts[i, j]:.6g} exceeds its limit {emax[j]:.6g}",
-                    )
-        # Finite differences: the mean velocity over a segment is a lower bound on its peak velocity.
-        segments = [(i - 1, i) for i in range(1, len(times))]
-        if start_state is not None and times[0] > 0.0:
-            segments.insert(0, (-1, 0))
-        start = _start_positions(names, start_state) if start_state is not None else None
-        for a, b in segments:
-            qa = start if a < 0 else positions[a]
-            ta = 0.0 if a < 0 else times[a]
-            mean_v = np.abs(positions[b] - qa) / (times[b] - ta)
-            over = mean_v > vmax * (1.0 + 1e-6) + _LIMIT_EPS
+def _check_point_limits(names: Sequence[str], positions: np.ndarray, velocities: np.ndarray | None,
+                        efforts: np.ndarray | None, limits: Mapping[str, JointLimit]) -> np.ndarray:
+    """INVALID_GOAL for a point's position, velocity or effort outside its joint's limits; returns the
+    velocity limits (a joint without limits is unbounded)."""
+    lower = np.array([limits[j].lower if j in limits else -math.inf for j in names])
+    upper = np.array([limits[j].upper if j in limits else math.inf for j in names])
+    vmax = np.array([limits[j].velocity if j in limits else math.inf for j in names])
+    emax = np.array([limits[j].effort if j in limits else math.inf for j in names])
+    for i in range(len(positions)):
+        below = positions[i] < lower - _LIMIT_EPS
+        above = positions[i] > upper + _LIMIT_EPS
+        if below.any() or above.any():
+            j = int(np.flatnonzero(below | above)[0])
+            raise TrajectoryError(
+                INVALID_GOAL,
+                f"point {i}: {names[j]} position {positions[i, j]:.6g} is outside its limits "
+                f"[{lower[j]:.6g}, {upper[j]:.6g}]",
+            )
+        if velocities is not None and not np.isnan(velocities[i]).all():
+            over = np.abs(velocities[i]) > vmax + _LIMIT_EPS
             if over.any():
                 j = int(np.flatnonzero(over)[0])
-                origin = "the current state" if a < 0 else f"point {a}"
                 raise TrajectoryError(
                     INVALID_GOAL,
-                    f"{names[j]} must move {abs(positions[b, j] - qa[j]):.6g} from {origin} to point {b} in "
-                    f"{times[b] - ta:.6g} s: {mean_v[j]:.6g}/s, over its velocity limit {vmax[j]:.6g}",
+                    f"point {i}: {names[j]} velocity {velocities[i, j]:.6g} exceeds its limit {vmax[j]:.6g}",
                 )
+        if efforts is not None and not np.isnan(efforts[i]).all():
+            over = np.abs(efforts[i]) > emax + _LIMIT_EPS
+            if over.any():
+                j = int(np.flatnonzero(over)[0])
+                raise TrajectoryError(
+                    INVALID_GOAL,
+                    f"point {i}: {names[j]} effort {efforts[i, j]:.6g} exceeds its limit {emax[j]:.6g}",
+                )
+    return vmax
 
-    if start_state is not None and times[0] == 0.0:
-        offset = np.abs(positions[0] - _start_positions(names, start_state))
-        if (offset > start_tolerance).any():
-            j = int(np.argmax(offset))
+
+def _check_mean_velocities(names: Sequence[str], times: np.ndarray, positions: np.ndarray, vmax: np.ndarray,
+                           start_state: Mapping[str, float] | None) -> None:
+    """INVALID_GOAL when a segment's mean velocity (a lower bound on its peak velocity) is over a limit; the
+    first segment starts at the current state when it is known and the first point is later than 0."""
+    segments = [(i - 1, i) for i in range(1, len(times))]
+    if start_state is not None and times[0] > 0.0:
+        segments.insert(0, (-1, 0))
+    start = _start_positions(names, start_state) if start_state is not None else None
+    for a, b in segments:
+        qa = start if a < 0 else positions[a]
+        ta = 0.0 if a < 0 else times[a]
+        mean_v = np.abs(positions[b] - qa) / (times[b] - ta)
+        over = mean_v > vmax * (1.0 + 1e-6) + _LIMIT_EPS
+        if over.any():
+            j = int(np.flatnonzero(over)[0])
+            origin = "the current state" if a < 0 else f"point {a}"
             raise TrajectoryError(
                 INVALID_GOAL,
-                f"the first point has time_from_start 0 but {names[j]} is {offset[j]:.6g} away from its current "
-                f"position (more than {start_tolerance:g}); give the first point a time_from_start > 0",
+                f"{names[j]} must move {abs(positions[b, j] - qa[j]):.6g} from {origin} to point {b} in "
+                f"{times[b] - ta:.6g} s: {mean_v[j]:.6g}/s, over its velocity limit {vmax[j]:.6g}",
             )
 
-    if velocities is not None and not allow_nonzero_end_velocity:
-        last = velocities[-1]
-        if not np.isnan(last).all() and (np.abs(last) > 1e-9).any():
-            j = int(np.flatnonzero(np.abs(last) > 1e-9)[0])
-            raise TrajectoryError(
-                INVALID_GOAL,
-                f"the last point must come to rest: {names[j]} velocity {last[j]:.6g} (non-zero end velocity "
-                "is not allowed by this controller)",
-            )
 
-    return Trajectory(tuple(names), times, positions, velocities, accelerations, efforts)
+def _check_starts_at_state(names: Sequence[str], first: np.ndarray, start_state: Mapping[str, float],
+                           start_tolerance: float) -> None:
+    """INVALID_GOAL when a first point at time 0 is not where the joints are."""
+    offset = np.abs(first - _start_positions(names, start_state))
+    if (offset > start_tolerance).any():
+        j = int(np.argmax(offset))
+        raise TrajectoryError(
+            INVALID_GOAL,
+            f"the first point has time_from_start 0 but {names[j]} is {offset[j]:.6g} away from its current "
+            f"position (more than {start_tolerance:g}); give the first point a time_from_start > 0",
+        )
+
+
+def _check_ends_at_rest(names: Sequence[str], last: np.ndarray) -> None:
+    """INVALID_GOAL when the last point's given velocities are not zero."""
+    if not np.isnan(last).all() and (np.abs(last) > 1e-9).any():
+        j = int(np.flatnonzero(np.abs(last) > 1e-9)[0])
+        raise TrajectoryError(
+            INVALID_GOAL,
+            f"the last point must come to rest: {names[j]} velocity {last[j]:.6g} (non-zero end velocity "
+            "is not allowed by this controller)",
+        )
 
 
 def _start_positions(names: Sequence[str], start_state: Mapping[str, float]) -> np.ndarray:
