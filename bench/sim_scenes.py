@@ -23,7 +23,8 @@ from pathlib import Path
 def main() -> int:
     import pybullet as p
 
-    from sim_bridge.core.scene import available_scenes, build_scene, load_scene_config
+    from sim_bridge.core.scene import build_scene
+    from sim_bridge.core.scene_library import available_scenes, load_scene_config
 
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument(

@@ -1,8 +1,9 @@
-"""The simulated worlds of ``sim_node``: scene files, building them in pybullet, and querying them.
+"""The simulated worlds of ``sim_node``: a scene configuration built in pybullet, and querying it.
 
 A scene is a YAML file under ``config/scenes/`` (format in ``config/scenes/README.md``), read and
-strictly validated by :func:`load_scene_config`; :func:`build_scene` builds it into a pybullet
-client, reproducibly for a given seed, and returns a :class:`Scene` that knows every body.
+strictly validated by :func:`~sim_bridge.core.scene_library.load_scene_config` (the file model is
+:mod:`sim_bridge.core.scene_config`); :func:`build_scene` here builds it into a pybullet client,
+reproducibly for a given seed, and returns a :class:`Scene` that knows every body.
 
 World frame ``world``: z up, SI units, the floor at z = 0, the table's top surface at
 ``table.height_m``.  An object's pose is the pose of its model frame (:mod:`sim_bridge.core.objects`:
@@ -15,455 +16,37 @@ Segmentation: pybullet's ``ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX`` writes
 ``(object name, link name)``.  Base links of generated models are named ``body``; parts are named
 links (``door``, ``handle``); each capsule of a rope is a link ``segment_NN``.
 
-Physics runs with the scene's timestep; :func:`apply_contact_forces` pushes a rigid object with
-forces at points for a while and reports its pose change, the test of predicted contact forces.
+Physics runs with the scene's timestep; :func:`~sim_bridge.core.contact_forces.apply_contact_forces`
+pushes a rigid object with forces at points for a while and reports its pose change.
 """
 
 from __future__ import annotations
 
-import dataclasses
-import difflib
-import glob
 import math
 import os
-import re
 import time
 import types
-import typing
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
 import numpy as np
-import yaml
 
-from contact_common import yaml_strict
 from contact_common.errors import ContactError
 from sim_bridge.core import deformables, objects
-from sim_bridge.core.spatial import matrix_to_pose, pose_matrix, rotation_vector, rpy_matrix
-
-__all__ = [
-    "SCENE_PATH_ENV",
-    "PhysicsConfig",
-    "RandomObjectsConfig",
-    "RandomSource",
-    "Scene",
-    "SceneConfig",
-    "SceneConfigError",
-    "SceneNotFoundError",
-    "SceneObject",
-    "UrdfParams",
-    "ViewConfig",
-    "apply_contact_forces",
-    "available_scenes",
-    "build_scene",
-    "decode_segmentation",
-    "load_scene_config",
-    "object_types",
-    "scene_dirs",
-    "segmentation_value",
-]
-
-SCENE_PATH_ENV = "CONTACT_SCENE_PATH"
-_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_FRACTION = re.compile(r"^\s*([0-9.eE+-]+)\s*/\s*([0-9.eE+-]+)\s*$")
-
-
-class SceneConfigError(ValueError):
-    """An invalid scene file or object entry; the message names the file and the key."""
-
-
-class SceneNotFoundError(SceneConfigError, KeyError):
-    """No scene of that name, or no such file (a KeyError too, for lookups that expect one)."""
-
-    __str__ = ValueError.__str__  # KeyError's would quote the message
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Configuration
-# ---------------------------------------------------------------------------------------------------------------
-
-
-@dataclass(frozen=True)
-class PhysicsConfig:
-    timestep_s: float = 1.0 / 240.0  # "1/240" is accepted too
-    gravity: tuple[float, float, float] = (0.0, 0.0, -9.81)
-    solver_iterations: int = 50
-    friction: float = 0.8  # lateral friction of rigid objects without their own
-    rolling_friction: float = 0.0
-    spinning_friction: float = 0.0
-    linear_damping: float = 0.04  # pybullet's defaults; 0 for free flight
-    angular_damping: float = 0.04
-    settle_s: float = 0.5  # simulated at build time so objects come to rest
-    deformable_world: bool | None = None  # None: when the scene has a soft body
-
-
-@dataclass(frozen=True)
-class ViewConfig:
-    """A camera viewpoint that sees the whole scene (tests, benchmarks, sim_node's default)."""
-
-    eye: tuple[float, float, float] = (-1.2, 0.0, 1.5)
-    target: tuple[float, float, float] = (0.0, 0.0, 0.75)
-    up: tuple[float, float, float] = (0.0, 0.0, 1.0)
-    fov_deg: float = 60.0
-
-
-@dataclass(frozen=True)
-class UrdfParams:
-    """A URDF file: absolute, relative to the scene file, or inside pybullet_data."""
-
-    file: str = ""
-    scale: float = 1.0
-    use_file_inertia: bool = False  # pybullet_data's files carry placeholder inertias: recompute by default
-    mass_kg: float | None = None  # overrides the file's masses, scaled over all links
-    joint_friction_nm: float = 0.0
-
-
-@dataclass(frozen=True)
-class Jitter:
-    """Seeded perturbation of a placement: uniform in [-xy_m, xy_m]^2 and [-yaw_deg, yaw_deg]."""
-
-    xy_m: float = 0.0
-    yaw_deg: float = 0.0
-
-
-@dataclass(frozen=True)
-class ObjectConfig:
-    """One object of a scene: what (``type`` + ``params``) and where (the placement)."""
-
-    name: str
-    type: str
-    params: Any  # the type's parameter dataclass (see object_types())
-    xy: tuple[float, float] = (0.0, 0.0)  # the model frame's origin
-    z: float = 0.0  # gap between the object's lowest point and the top of its support
-    rpy_deg: tuple[float, float, float] = (0.0, 0.0, 0.0)
-    support: str = "table"  # what it stands on: "table", "floor", or the name of an earlier object
-    fixed: bool | None = None  # None: the type's default (cabinets and tables are fixed)
-    friction: float | None = None  # None: physics.friction (soft bodies: their params)
-    jitter: Jitter = field(default_factory=Jitter)
-
-
-@dataclass(frozen=True)
-class RandomSource:
-    """Files to draw from: one URDF or a glob; each file gets ``weight / number of files``."""
-
-    urdf: str
-    weight: float = 1.0
-    label: str | None = None  # object-name prefix; default: the file's stem
-    scale: float = 1.0
-
-
-DEFAULT_RANDOM_SOURCES = (
-    RandomSource("random_urdfs/*/*.urdf", 2.0, "blob"),
-    RandomSource("objects/mug.urdf", 1.0, "mug"),
-    RandomSource("duck_vhacd.urdf", 1.0, "duck"),
-    RandomSource("teddy_vhacd.urdf", 1.0, "teddy"),
+from sim_bridge.core.scene_config import (
+    OBJECT_TYPES,
+    ObjectConfig,
+    RandomObjectsConfig,
+    SceneConfig,
+    SceneConfigError,
+    UrdfParams,
+    parse_object,
+    resolve_files,
 )
-
-
-@dataclass(frozen=True)
-class RandomObjectsConfig:
-    """``count`` objects drawn by seed (without repetition), placed apart on the table, then settled."""
-
-    count: int = 5
-    sources: tuple[RandomSource, ...] = DEFAULT_RANDOM_SOURCES
-    region_center_xy: tuple[float, float] = (0.0, 0.0)
-    region_size_m: tuple[float, float] = (0.5, 0.6)
-    min_gap_m: float = 0.02
-    drop_m: float = 0.005  # lowest point above the table before settling
-    random_yaw: bool = True
-    max_tries: int = 2000  # positions tried in all, over restarts of the whole arrangement
-
-
-@dataclass(frozen=True)
-class SceneConfig:
-    name: str
-    path: Path | None = None
-    description: str = ""
-    physics: PhysicsConfig = field(default_factory=PhysicsConfig)
-    floor: bool = True
-    table: objects.TableParams | None = None
-    view: ViewConfig = field(default_factory=ViewConfig)
-    objects: tuple[ObjectConfig, ...] = ()
-    random_objects: RandomObjectsConfig | None = None
-
-    @property
-    def deformable_world(self) -> bool:
-        if self.physics.deformable_world is not None:
-            return self.physics.deformable_world
-        return any(_TYPES[o.type].soft for o in self.objects)
-
-
-@dataclass(frozen=True)
-class _ObjectType:
-    params: type
-    soft: bool = False
-    fixed: bool = False  # the default of an entry's `fixed`
-
-
-_TYPES: dict[str, _ObjectType] = {name: _ObjectType(cls, fixed=fix) for name, (cls, _, fix) in objects.MODELS.items()}
-_TYPES.update(
-    {
-        "urdf": _ObjectType(UrdfParams),
-        "rope": _ObjectType(deformables.RopeParams),
-        "cloth": _ObjectType(deformables.ClothParams, soft=True),
-        "tshirt": _ObjectType(deformables.TshirtParams, soft=True),
-        "plasticine": _ObjectType(deformables.PlasticineParams, soft=True),
-    }
-)
-
-
-def object_types() -> dict[str, type]:
-    """Object ``type`` → its parameter dataclass (the keys and defaults of ``params``)."""
-    return {name: t.params for name, t in _TYPES.items()}
-
-
-# --------------------------------------------------------------------------- strict parsing
-
-
-def _fail(where: str, message: str) -> typing.NoReturn:
-    raise SceneConfigError(f"{where}: {message}")
-
-
-def _check_keys(data: Mapping, allowed: Sequence[str], where: str) -> None:
-    for key in data:
-        if key not in allowed:
-            hint = difflib.get_close_matches(str(key), allowed, n=1)
-            suggestion = f" (did you mean {hint[0]!r}?)" if hint else ""
-            if not isinstance(key, str):  # YAML 1.1 reads on/off/yes/no as booleans
-                suggestion = " (a key that is not a string: quote it)"
-            _fail(where, f"unknown key {key!r}{suggestion}; allowed: {', '.join(allowed)}")
-
-
-def _type_name(tp: Any) -> str:
-    return getattr(tp, "__name__", None) or str(tp).replace("typing.", "")
-
-
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None:
-            if type(None) in args:
-                return None
-            _fail(where, "must not be null")
-        (inner,) = [a for a in args if a is not type(None)]
-        return _coerce(value, inner, where)
-    if origin is Literal:
-        if value not in args:
-            _fail(where, f"must be one of {', '.join(repr(a) for a in args)}, got {value!r}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            _fail(where, f"must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(where, f"must be an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, str) and (m := _FRACTION.match(value)):
-            try:
-                value = float(m.group(1)) / float(m.group(2))
-            except (ValueError, ZeroDivisionError):
-                _fail(where, f"must be a number, got {value!r}")
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            _fail(where, f"must be a finite number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            _fail(where, f"must be a string, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            _fail(where, f"must be a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            _fail(where, f"must be a list of {len(args)} values, got {len(value)}")
-        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if dataclasses.is_dataclass(tp):
-        return _parse(tp, value, where)
-    raise TypeError(f"{where}: unsupported field type {tp!r}")  # a bug in a parameter dataclass
-
-
-def _parse(cls: type, data: Any, where: str, given: Mapping[str, Any] | None = None) -> Any:
-    """A dataclass from a mapping: every key checked and converted; ``given`` fields are not read from it."""
-    given = dict(given or {})
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        _fail(where, f"must be a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    fields = [f for f in dataclasses.fields(cls) if f.init and f.name not in given]
-    _check_keys(data, [f.name for f in fields], where)
-    kwargs = given
-    for f in fields:
-        if f.name in data:
-            kwargs[f.name] = _coerce(data[f.name], hints[f.name], f"{where}.{f.name}")
-        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            _fail(where, f"missing key {f.name!r}")
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        _fail(where, str(exc))
-
-
-def _pybullet_data() -> Path:
-    import pybullet_data
-
-    return Path(pybullet_data.getDataPath())
-
-
-def _resolve_files(pattern: str, base: Path | None, where: str) -> list[Path]:
-    """Files matching a path or glob: absolute, else relative to the scene file, else in pybullet_data."""
-    candidates = (
-        [Path(pattern)] if os.path.isabs(pattern) else [*([base / pattern] if base else []), _pybullet_data() / pattern]
-    )
-    for candidate in candidates:
-        found = sorted(Path(p) for p in glob.glob(str(candidate)))
-        if found:
-            return found
-    tried = ", ".join(str(c) for c in candidates)
-    _fail(where, f"no file matches {pattern!r} (looked for {tried})")
-
-
-def _parse_object(entry: Any, where: str, base: Path | None, earlier: Sequence[str], has_table: bool) -> ObjectConfig:
-    if not isinstance(entry, Mapping):
-        _fail(where, f"must be a mapping, got {type(entry).__name__}")
-    keys = ["name", "type", "params", "xy", "z", "yaw_deg", "rpy_deg", "support", "fixed", "friction", "jitter"]
-    _check_keys(entry, keys, where)
-    for key in ("name", "type"):
-        if key not in entry:
-            _fail(where, f"missing key {key!r}")
-    name = _coerce(entry["name"], str, f"{where}.name")
-    if not _NAME.match(name):
-        _fail(f"{where}.name", f"{name!r} is not a valid name (letters, digits, _; not starting with a digit)")
-    if name in earlier or name in ("table", "floor"):
-        _fail(f"{where}.name", f"{name!r} is already taken")
-    where = f"{where} ({name})"
-    kind = _coerce(entry["type"], str, f"{where}.type")
-    if kind not in _TYPES:
-        hint = difflib.get_close_matches(kind, list(_TYPES), n=1)
-        suggestion = f" (did you mean {hint[0]!r}?)" if hint else ""
-        _fail(f"{where}.type", f"unknown type {kind!r}{suggestion}; available: {', '.join(sorted(_TYPES))}")
-    params = _parse(_TYPES[kind].params, entry.get("params"), f"{where}.params")
-    if kind == "urdf":
-        if not params.file:
-            _fail(f"{where}.params", "missing key 'file'")
-        (path, *_) = _resolve_files(params.file, base, f"{where}.params.file")
-        params = dataclasses.replace(params, file=str(path))
-    if "yaw_deg" in entry and "rpy_deg" in entry:
-        _fail(where, "give either 'yaw_deg' or 'rpy_deg', not both")
-    rest = {k: v for k, v in entry.items() if k not in ("name", "type", "params", "yaw_deg")}
-    if "yaw_deg" in entry:
-        rest["rpy_deg"] = [0.0, 0.0, _coerce(entry["yaw_deg"], float, f"{where}.yaw_deg")]
-    cfg = _parse(ObjectConfig, rest, where, given={"name": name, "type": kind, "params": params})
-    if cfg.support == "table" and not has_table:
-        _fail(f"{where}.support", "'table' but the scene has no table")
-    if cfg.support not in ("table", "floor", *earlier):
-        _fail(f"{where}.support", f"{cfg.support!r} is neither 'table', 'floor' nor an earlier object")
-    if _TYPES[kind].soft and cfg.fixed:
-        _fail(f"{where}.fixed", "a soft body cannot have a fixed base")
-    return cfg
-
-
-def scene_dirs() -> list[Path]:
-    """Folders searched for ``<name>.yaml``, first match wins.
-
-    ``$CONTACT_SCENE_PATH`` (os.pathsep-separated), ``$CONTACT_ROOT/config/scenes`` (``env.sh`` sets
-    ``CONTACT_ROOT``), then ``config/scenes`` of the source tree this package lives in.
-    """
-    dirs = [Path(p) for p in os.environ.get(SCENE_PATH_ENV, "").split(os.pathsep) if p]
-    if os.environ.get("CONTACT_ROOT"):
-        dirs.append(Path(os.environ["CONTACT_ROOT"]) / "config" / "scenes")
-    dirs.append(Path(__file__).resolve().parents[4] / "config" / "scenes")  # src/sim_bridge/sim_bridge/core/
-    unique: list[Path] = []
-    for d in dirs:
-        if d not in unique:
-            unique.append(d)
-    return unique
-
-
-def available_scenes() -> dict[str, Path]:
-    """Scene name → file, over :func:`scene_dirs` (earlier folders shadow later ones)."""
-    found: dict[str, Path] = {}
-    for d in scene_dirs():
-        if d.is_dir():
-            for path in sorted(d.glob("*.yaml")):
-                found.setdefault(path.stem, path)
-    return found
-
-
-def load_scene_config(name_or_path: str | os.PathLike) -> SceneConfig:
-    """Read and validate a scene: a name from :func:`available_scenes` or a path to a YAML file."""
-    text = str(name_or_path)
-    if text.endswith((".yaml", ".yml")) or os.sep in text:
-        path = Path(text)
-    else:
-        scenes = available_scenes()
-        if text not in scenes:
-            raise SceneNotFoundError(f"unknown scene {text!r}; available: {', '.join(sorted(scenes)) or 'none'}")
-        path = scenes[text]
-    try:
-        data = yaml_strict.load(path.read_text())
-    except FileNotFoundError:
-        raise SceneNotFoundError(f"{path}: no such scene file") from None
-    except OSError as exc:
-        raise SceneConfigError(f"{path}: cannot read the scene file: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise SceneConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
-    return parse_scene_config(data, path)
-
-
-def parse_scene_config(data: Any, path: Path | None = None, name: str | None = None) -> SceneConfig:
-    """Validate a scene given as a mapping (what :func:`load_scene_config` reads from a file)."""
-    where = str(path) if path is not None else f"<scene {name or 'unnamed'}>"
-    if not isinstance(data, Mapping):
-        _fail(where, "a scene file must be a mapping")
-    keys = ["scene", "description", "physics", "floor", "table", "view", "objects", "random_objects"]
-    _check_keys(data, keys, where)
-    base = path.resolve().parent if path is not None else None
-    scene_name = _coerce(data.get("scene", name or (path.stem if path else "scene")), str, f"{where}: scene")
-    physics = _parse(PhysicsConfig, data.get("physics"), f"{where}: physics")
-    if physics.timestep_s <= 0 or physics.timestep_s > 0.05:
-        _fail(f"{where}: physics.timestep_s", f"must be in (0, 0.05] s, got {physics.timestep_s}")
-    if physics.settle_s < 0 or physics.solver_iterations < 1:
-        _fail(f"{where}: physics", "settle_s must be >= 0 and solver_iterations >= 1")
-    table = None if data.get("table") is None else _parse(objects.TableParams, data["table"], f"{where}: table")
-    view = _parse(ViewConfig, data.get("view"), f"{where}: view")
-    entries = data.get("objects") or []
-    if not isinstance(entries, list):
-        _fail(f"{where}: objects", "must be a list of object entries")
-    parsed: list[ObjectConfig] = []
-    for i, entry in enumerate(entries):
-        parsed.append(_parse_object(entry, f"{where}: objects[{i}]", base, [o.name for o in parsed], table is not None))
-    random_cfg = None
-    if data.get("random_objects") is not None:
-        random_cfg = _parse(RandomObjectsConfig, data["random_objects"], f"{where}: random_objects")
-        if table is None:
-            _fail(f"{where}: random_objects", "needs a table to put the objects on")
-        if random_cfg.count < 0 or not random_cfg.sources:
-            _fail(f"{where}: random_objects", "count must be >= 0 and sources non-empty")
-        for k, src in enumerate(random_cfg.sources):
-            _resolve_files(src.urdf, base, f"{where}: random_objects.sources[{k}].urdf")
-            if src.weight <= 0 or src.scale <= 0:
-                _fail(f"{where}: random_objects.sources[{k}]", "weight and scale must be positive")
-    cfg = SceneConfig(
-        name=scene_name,
-        path=path,
-        description=_coerce(data.get("description", ""), str, f"{where}: description"),
-        physics=physics,
-        floor=_coerce(data.get("floor", True), bool, f"{where}: floor"),
-        table=table,
-        view=view,
-        objects=tuple(parsed),
-        random_objects=random_cfg,
-    )
-    if physics.deformable_world is False and any(_TYPES[o.type].soft for o in parsed):
-        _fail(f"{where}: physics.deformable_world", "is false but the scene has soft bodies")
-    return cfg
-
+from sim_bridge.core.scene_library import load_scene_config
+from sim_bridge.core.spatial import matrix_to_pose, pose_matrix, rpy_matrix
 
 # ---------------------------------------------------------------------------------------------------------------
 # The built scene
@@ -721,10 +304,10 @@ class Scene:
         else:
             base = self.config.path.resolve().parent if self.config.path else None
             try:
-                cfg = _parse_object(entry, "spawn", base, self.names, self.config.table is not None)
+                cfg = parse_object(entry, "spawn", base, self.names, self.config.table is not None)
             except SceneConfigError as exc:
                 raise ContactError("INVALID_INPUT", str(exc)) from None
-        if _TYPES[cfg.type].soft and not self.config.deformable_world:
+        if OBJECT_TYPES[cfg.type].soft and not self.config.deformable_world:
             raise ContactError(
                 "UNSUPPORTED",
                 f"{cfg.type} needs a deformable world; this scene's physics is rigid "
@@ -859,7 +442,7 @@ def _place(scene: Scene, cfg: ObjectConfig, rng: np.random.Generator | None) -> 
 def _load_object(scene: Scene, cfg: ObjectConfig, T: np.ndarray) -> SceneObject:
     if cfg.name in scene.objects:
         raise ContactError("INVALID_INPUT", f"an object named {cfg.name!r} exists already")
-    kind = _TYPES[cfg.type]
+    kind = OBJECT_TYPES[cfg.type]
     fixed = kind.fixed if cfg.fixed is None else cfg.fixed
     friction = scene.config.physics.friction if cfg.friction is None else cfg.friction
     if cfg.type in objects.MODELS:
@@ -995,7 +578,7 @@ def _load_soft(scene: Scene, name: str, kind: str, params: Any, T: np.ndarray) -
 def _random_candidates(cfg: RandomObjectsConfig, base: Path | None) -> list[tuple[Path, float, str, float]]:
     out = []
     for src in cfg.sources:
-        files = _resolve_files(src.urdf, base, "random_objects")
+        files = resolve_files(src.urdf, base, "random_objects")
         glob_like = any(ch in src.urdf for ch in "*?[")
         for f in files:
             label = src.label or f.stem
@@ -1060,82 +643,3 @@ def _place_random_objects(scene: Scene, cfg: RandomObjectsConfig, rng: np.random
         T[:2, 3] = xy - centre_offset
         T[2, 3] += table.height_m + cfg.drop_m - a[2]
         scene.set_pose(name, T)
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Forces
-# ---------------------------------------------------------------------------------------------------------------
-
-
-def _com_frame(scene: Scene, body: int, link: int) -> np.ndarray:
-    import pybullet as p
-
-    if link < 0:
-        return scene._root_frame(body)
-    state = p.getLinkState(body, link, computeForwardKinematics=True, physicsClientId=scene.client)
-    return pose_matrix(state[0], state[1])
-
-
-def apply_contact_forces(
-    scene: Scene,
-    object_name: str,
-    points_world: Iterable,
-    forces_world: Iterable,
-    duration_s: float,
-    link: str | None = None,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Push an object with forces at points for ``duration_s`` of simulation; return its pose change.
-
-    ``points_world`` (K, 3) are attached to the object where they are at the start and move with it;
-    ``forces_world`` (K, 3) keep their world direction (as predicted for the current pose).  They go
-    to the base (or to ``link``); for a rope each point goes to its nearest segment.  The whole world
-    steps meanwhile (gravity, contacts, other objects).  Returns ``(dp, dR)``: the object frame's
-    (or the link frame's) translation, and the rotation vector of ``R_end @ R_start.T``, both in the
-    world frame.  pybullet clears external forces after every step, hence they are re-applied each
-    step.
-    """
-    import pybullet as p
-
-    obj = scene.object(object_name)
-    if obj.soft:
-        raise ContactError(
-            "UNSUPPORTED",
-            f"{object_name} is a soft body: applyExternalForce does nothing on it; "
-            "pull it through an anchored body instead",
-        )
-    points = np.asarray(points_world, dtype=np.float64)
-    forces = np.asarray(forces_world, dtype=np.float64)
-    if points.ndim != 2 or points.shape[1] != 3 or forces.shape != points.shape:
-        raise ContactError(
-            "INVALID_INPUT", f"points and forces must both be (K, 3); got {points.shape} and {forces.shape}"
-        )
-    if not (np.all(np.isfinite(points)) and np.all(np.isfinite(forces))):
-        raise ContactError("INVALID_INPUT", "points and forces must be finite")
-    if not math.isfinite(duration_s) or duration_s < 0:
-        raise ContactError("INVALID_INPUT", f"duration_s must be >= 0, got {duration_s}")
-    steps = round(duration_s / scene.timestep_s)
-
-    def frame() -> np.ndarray:
-        return scene.link_pose(object_name, link) if link is not None else scene.get_pose(object_name)
-
-    if link is not None:
-        targets = [obj.link(link)] * len(points)
-    elif len(obj.bodies) > 1:
-        centres = np.array([scene._root_frame(b)[:3, 3] for b in obj.bodies])
-        nearest = np.argmin(np.linalg.norm(points[:, None, :] - centres[None], axis=2), axis=1)
-        targets = [(obj.bodies[i], -1) for i in nearest]
-    else:
-        targets = [(obj.root, -1)] * len(points)
-    local = [np.linalg.inv(_com_frame(scene, b, ln)) @ np.append(pt, 1.0) for (b, ln), pt in zip(targets, points)]
-
-    T0 = frame()
-    for _ in range(steps):
-        frames = {key: _com_frame(scene, *key) for key in set(targets)}
-        for key, r, f in zip(targets, local, forces):
-            at = frames[key] @ r
-            p.applyExternalForce(
-                key[0], key[1], f.tolist(), at[:3].tolist(), p.WORLD_FRAME, physicsClientId=scene.client
-            )
-        scene.step(1)
-    T1 = frame()
-    return T1[:3, 3] - T0[:3, 3], rotation_vector(T1[:3, :3] @ T0[:3, :3].T)

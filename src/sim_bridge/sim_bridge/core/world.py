@@ -23,6 +23,9 @@ from typing import Any
 import numpy as np
 
 from contact_common.errors import ContactError
+from sim_bridge.core.scene import build_scene, segmentation_value
+from sim_bridge.core.scene_config import SceneConfigError
+from sim_bridge.core.scene_library import SceneNotFoundError, load_scene_config
 
 # Where each robot stands in the scenes when the caller does not say (world frame, z up; the
 # scenes put the table around the origin with the work side towards -x).
@@ -63,7 +66,6 @@ class SimWorld:
 
         from contact_description import load_robot
         from hand_controller.core.trajectory import limits_from_urdf
-        from sim_bridge.core.scene import SceneConfigError, SceneNotFoundError, build_scene, load_scene_config
 
         self.spec = spec
         self.lock = threading.RLock()
@@ -208,8 +210,6 @@ class SimWorld:
 
     def segmentation_table(self) -> dict[int, tuple[str, str]]:
         """Segmentation value → (object, link) for the scene, the robot ("robot") and its pedestal."""
-        from sim_bridge.core.scene import segmentation_value
-
         table = dict(self.scene.segmentation_table())
         for link, name in self.link_names.items():
             table[segmentation_value(self.robot_id, link)] = ("robot", name)

@@ -364,7 +364,7 @@ class SimNode(Node):
         response.objects = list(new_world.scene.names)
 
     def _spawn_object(self, request, response) -> None:
-        from sim_bridge.core.scene import object_types
+        from sim_bridge.core.scene_config import object_types
 
         model = request.model.strip()
         if not model:
@@ -431,7 +431,7 @@ class SimNode(Node):
     def _apply_contact_forces(self, request, response) -> None:
         import pybullet as p
 
-        from sim_bridge.core.scene import apply_contact_forces
+        from sim_bridge.core.contact_forces import apply_contact_forces
 
         self._object_or_error(request.object)
         if len(request.points) != len(request.forces) or not request.points:
