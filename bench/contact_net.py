@@ -227,8 +227,9 @@ def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: f
 
 
 def write_card_block(card: Path, result: dict, argv: list[str]) -> None:
-    """Replace the quality block of a model card (``contact_net.train.write_model_card``) with ``result``."""
-    from contact_net.train import QUALITY_BEGIN, QUALITY_END
+    """Replace the quality block of a model card (``contact_net.training.model_card.write_model_card``) with
+    ``result``."""
+    from contact_net.training.model_card import QUALITY_BEGIN, QUALITY_END
 
     t = result["threshold"]
     rows = [f"| {label} | {100 * result[key + '_success']:.1f} % | {result[key + '_median_residual']:.4f} | "

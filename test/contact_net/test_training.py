@@ -11,18 +11,10 @@ import torch
 
 from contact_net.core.checkpoint import load_checkpoint
 from contact_net.core.config import NetConfig, TrainConfig
-from contact_net.train import (
-    QUALITY_BEGIN,
-    BatchStream,
-    ObjectSplit,
-    export_checkpoint,
-    is_held_out,
-    object_key,
-    prepare_batch,
-    read_log,
-    train,
-    write_model_card,
-)
+from contact_net.training.data import BatchStream, ObjectSplit, is_held_out, object_key, prepare_batch, subset
+from contact_net.training.metrics_log import read_log
+from contact_net.training.model_card import QUALITY_BEGIN, export_checkpoint, write_model_card
+from contact_net.training.trainer import train
 
 CFG = TrainConfig(steps=6, batch_size=3, lr=1e-3, warmup_steps=2, log_every=2, eval_every=3, save_every=3,
                   eval_examples=4, kl_warmup_steps=4, device="cpu")
@@ -121,9 +113,7 @@ def test_held_out_split_is_by_object(boxes):
 
 
 def test_prepare_batch_resamples_and_hints(boxes, hand_lookup):
-    from contact_net.train import _subset
-
-    small = _subset(boxes[0], np.arange(1000))
+    small = subset(boxes[0], np.arange(1000))
     rng = np.random.default_rng(0)
     batch = prepare_batch([small, boxes[1]], hand_lookup, NetConfig.preset("compact"),
                           CFG.replace(hint_prob=1.0, physics_dropout=1.0), rng)

@@ -19,6 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_net.core.hands import hand_cloud, link_visuals
+from contact_net.core.surface import farthest_point_sampling
+
 
 def _resolve_mesh_paths(urdf_xml: str, base: Path) -> str:
     """Mesh ``filename``s relative to the URDF, ``file://`` or ``package://pkg/...`` (searched for a folder
@@ -45,9 +48,6 @@ def urdf_hand_cloud(urdf: str | Path, joints: dict[str, float] | None = None, n_
     """(n_points, 6) float32 cloud of the hand in ``urdf`` at joint values ``joints`` (by name; others 0)."""
     import pinocchio as pin
     import trimesh
-
-    from contact_net.core.hands import link_visuals
-    from contact_net.core.surface import farthest_point_sampling
 
     urdf = Path(urdf)
     xml = _resolve_mesh_paths(urdf.read_text(), urdf.resolve().parent)
@@ -121,8 +121,6 @@ def main(argv: list[str] | None = None) -> int:
         else:
             if args.joint:
                 raise ValueError("--joint needs --urdf (built-in hands have their own open pose)")
-            from contact_net.core.hands import hand_cloud
-
             cloud = np.asarray(hand_cloud(args.name, args.points), dtype=np.float32)
     except (KeyError, ValueError, FileNotFoundError) as exc:
         print(f"contact_net hand-cloud: {exc}", file=sys.stderr)

@@ -20,6 +20,11 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_common.errors import ContactError
+from contact_net.core.example import physics_vector
+from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+from contact_net.core.synthetic import box_cloud
+
 
 def render_prediction(points: np.ndarray, prediction, path: str | Path, title: str = "",
                       proposal: int = 0) -> Path:
@@ -86,8 +91,6 @@ def load_object(args) -> tuple[np.ndarray, np.ndarray]:
         mesh.apply_scale(args.scale)
         pts, faces = trimesh.sample.sample_surface(mesh, args.points, seed=args.seed)
         return np.asarray(pts), np.asarray(mesh.face_normals[faces])
-    from contact_net.core.synthetic import box_cloud
-
     return box_cloud(np.asarray(args.box, dtype=np.float64) / 2, args.points, rng)
 
 
@@ -120,10 +123,6 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: list[str] | None = None) -> int:
     from scipy.spatial.transform import Rotation
-
-    from contact_common.errors import ContactError
-    from contact_net.core.example import physics_vector
-    from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
 
     args = build_parser().parse_args(argv)
     try:

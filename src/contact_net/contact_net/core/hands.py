@@ -36,8 +36,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from contact_description.paths import robots_dir
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
+
+from contact_description import assembly
+from contact_net.core import surface
 
 CLOUD_POINTS = 2048
 CLOUD_VERSION = 2  # bump when the sampling of hand clouds changes (invalidates the .npy caches)
@@ -129,16 +133,12 @@ def require_trainable(name: str) -> HandSpec:
 
 
 def _robots_dir() -> Path:
-    from contact_description.paths import robots_dir
-
     return robots_dir()
 
 
 def kg3_urdf_xml() -> str:
     """The KG-3 gripper alone: the MOVO arm URDF's sub-tree below ``right_gripper_base_link`` (mesh paths
     absolute), plus a fixed ``right_gripper_finger<i>_pad`` frame per finger at :data:`KG3_PAD_XYZ`."""
-    from contact_description import assembly
-
     source = _robots_dir() / "movo_jaco7_kg3" / "movo_right_jaco7_kg3.urdf"
     robot = assembly.parse_urdf(source)
     root = "right_gripper_base_link"
@@ -171,8 +171,6 @@ def kg3_urdf_xml() -> str:
 
 def hand_urdf_xml(name: str) -> str:
     """The hand's URDF text with absolute mesh paths."""
-    from contact_description import assembly
-
     files = {"leap_hand": "leap_hand_right/leap_hand_right.urdf",
              "allegro_hand": "allegro_hand_right/allegro_hand_right.urdf",
              "parallel_gripper": "parallel_gripper/parallel_gripper.urdf"}
@@ -581,8 +579,6 @@ def _sample_hand_cloud(hand: Hand, n_points: int) -> np.ndarray:
     are open, multi-part Onshape exports whose face winding points inwards on about a third of the surface.
     """
     import trimesh
-
-    from contact_net.core import surface
 
     mesh = trimesh.util.concatenate(hand.surface_meshes(hand.open_pose, skip=hand.spec.cloud_skip_links))
     scene = surface.MeshScene(mesh)

@@ -52,7 +52,10 @@ from scipy.spatial.transform import Rotation
 
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
+from contact_net.core.hands import load_hand, require_trainable, solve_finger_ik
+from contact_net.core.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
 from contact_net.core.record import GenResult, Record
+from contact_net.core.validate import RigidValidator
 
 DERIVE_VERSION = "rigid-1"  # bump when generate() or derive() change what a record means
 
@@ -131,8 +134,6 @@ def object_model(recipe: dict[str, Any], scale: float, cloud_seed: int) -> Objec
 @functools.lru_cache(maxsize=16)
 def _object_model(recipe_json: str, scale: float, cloud_seed: int) -> ObjectModel:
     from threadpoolctl import threadpool_limits
-
-    from contact_net.core.objects import build_mesh
 
     recipe = json.loads(recipe_json)
     with threadpool_limits(1):  # a worker is one core; OpenBLAS threads only contend here
@@ -242,8 +243,6 @@ def _align(a: np.ndarray, b: np.ndarray) -> Rotation:
 def _finger_contact(obj: ObjectModel, hand, finger, rot: np.ndarray, t: np.ndarray, targets_root: np.ndarray,
                     rng: np.random.Generator, cfg: RigidConfig, ik_tol: float,
                     preferred: int | None = None) -> _FingerContact | None:
-    from contact_net.core.hands import solve_finger_ik
-
     centre, radius = finger.workspace_center, finger.workspace_radius + cfg.reach_tol_m
     near = np.flatnonzero(np.sum((targets_root - centre) ** 2, axis=1) < radius**2)
     near = rng.permutation(near)
@@ -401,10 +400,6 @@ def generate(task: dict[str, Any]) -> GenResult:
     cannot be made is reported as ``stats["object_rejected"] = 1``, no records.
     """
     from threadpoolctl import threadpool_limits
-
-    from contact_net.core.hands import load_hand, require_trainable
-    from contact_net.core.objects import ObjectRejected, assert_not_reserved, recipe_key
-    from contact_net.core.validate import RigidValidator
 
     _check_task(task)
     recipe, scale, seed, count = task["recipe"], float(task["scale"]), int(task["seed"]), int(task["count"])

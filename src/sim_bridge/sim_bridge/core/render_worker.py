@@ -17,7 +17,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_common.conversions import Intrinsics
-from sim_bridge.core.camera import RgbdFrame
+from sim_bridge.core.camera import PybulletCamera, RgbdFrame
+from sim_bridge.core.world import SimWorld
 
 
 @dataclass(frozen=True)
@@ -29,9 +30,6 @@ class CameraSpec:
 
 
 def _serve(conn, spec, camera: CameraSpec) -> None:
-    from sim_bridge.core.camera import PybulletCamera
-    from sim_bridge.core.world import SimWorld
-
     try:
         world = SimWorld(spec)
         renderer = PybulletCamera(camera.intrinsics, near=camera.near_m, far=camera.far_m)

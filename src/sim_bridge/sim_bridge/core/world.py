@@ -23,6 +23,7 @@ from typing import Any
 import numpy as np
 
 from contact_common.errors import ContactError
+from hand_controller.core.backend import JointStateSample
 from sim_bridge.core.scene import build_scene, segmentation_value
 from sim_bridge.core.scene_config import SceneConfigError
 from sim_bridge.core.scene_library import SceneNotFoundError, load_scene_config
@@ -277,8 +278,6 @@ class SimRobotBackend:
         self.world = world
 
     def read(self):
-        from hand_controller.core.backend import JointStateSample
-
         with self.world.lock:
             q, dq, tau = self.world.robot_state()
             stamp_ns = round(self.world.time_s * 1e9)
