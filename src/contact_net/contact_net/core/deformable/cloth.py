@@ -12,17 +12,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from contact_net.core.deformable.common import (
-    DERIVE_VERSION,
-    HANDS,
-    MIN_MOTION_M,
-    dequantise_positions,
-    quantise_positions,
-    recipe_key,
-    rounded,
-    seed_of,
-    unit,
-)
+from contact_net.core.deformable.common import dequantise_positions, node_arrays, record_meta, rounded, seed_of, unit
 from contact_net.core.deformable.derivation import (
     SurfaceSample,
     build_example,
@@ -35,6 +25,7 @@ from contact_net.core.deformable.simulation import (
     Rejected,
     World,
     cached_mesh_file,
+    check_motion,
     check_state,
     obj_text,
     path_positions,
@@ -358,22 +349,10 @@ def simulate(world: World, recipe: dict, seed: int) -> Record:
     check_state(final, initial)
     if np.max(np.linalg.norm(final[action.grasp] - last, axis=1)) > 0.02:
         raise Rejected("anchor_slip", "a grasped node is more than 2 cm from its gripper")
-    if np.max(np.linalg.norm(final - initial, axis=1)) < MIN_MOTION_M:
-        raise Rejected("small_motion")
-    return Record(
-        kind="cloth",
-        meta={
-            "generator": DERIVE_VERSION, "object_id": recipe_key("cloth", recipe), "recipe": recipe, "seed": seed,
-            "hand": HANDS["cloth"], "physics": asdict(phys), "action": action.meta,
-            "drop_m": rounded(drop), "yaw_rad": rounded(yaw), "n_nodes": len(initial), "sim_steps": world.steps,
-        },
-        arrays={
-            "nodes_initial": quantise_positions(initial),
-            "nodes_final": quantise_positions(final),
-            "grasp_nodes": np.asarray(action.grasp, dtype=np.int32),
-            "gripper_displacement": (last - start).astype(np.float32),
-        },
-    )
+    check_motion(final, initial)
+    meta = record_meta("cloth", recipe, seed, asdict(phys), action.meta, drop_m=rounded(drop), yaw_rad=rounded(yaw),
+                       n_nodes=len(initial), sim_steps=world.steps)
+    return Record(kind="cloth", meta=meta, arrays=node_arrays(initial, final, action.grasp, last - start))
 
 
 def derive(record: Record) -> Example:

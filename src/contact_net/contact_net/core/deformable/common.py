@@ -20,6 +20,23 @@ def rounded(x: float, digits: int = 4) -> float:
     return float(round(float(x), digits))
 
 
+def record_meta(kind: str, recipe: dict[str, Any], seed: int, physics: dict[str, Any], action: dict[str, Any],
+                **extra: Any) -> dict[str, Any]:
+    """A record's ``meta``: generator, object id, recipe, seed, hand, physics and action, then ``extra``."""
+    return {"generator": DERIVE_VERSION, "object_id": recipe_key(kind, recipe), "recipe": recipe, "seed": seed,
+            "hand": HANDS[kind], "physics": physics, "action": action, **extra}
+
+
+def node_arrays(initial: np.ndarray, final: np.ndarray, grasp: Any, displacement: np.ndarray) -> dict[str, np.ndarray]:
+    """The arrays of a mesh-node record (cloth, plasticine): both node states, grasped nodes, gripper moves."""
+    return {
+        "nodes_initial": quantise_positions(initial),
+        "nodes_final": quantise_positions(final),
+        "grasp_nodes": np.asarray(grasp, dtype=np.int32),
+        "gripper_displacement": displacement.astype(np.float32),
+    }
+
+
 def recipe_key(kind: str, recipe: dict[str, Any]) -> str:
     """A stable 16-hex-digit hash of a deformable recipe."""
     text = kind + ":" + json.dumps(recipe, sort_keys=True, separators=(",", ":"))

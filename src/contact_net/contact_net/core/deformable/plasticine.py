@@ -11,17 +11,7 @@ from typing import Any
 import numpy as np
 
 from contact_net.core import surface
-from contact_net.core.deformable.common import (
-    DERIVE_VERSION,
-    HANDS,
-    MIN_MOTION_M,
-    dequantise_positions,
-    quantise_positions,
-    recipe_key,
-    rounded,
-    seed_of,
-    unit,
-)
+from contact_net.core.deformable.common import dequantise_positions, node_arrays, record_meta, rounded, seed_of, unit
 from contact_net.core.deformable.derivation import (
     SurfaceSample,
     build_example,
@@ -34,6 +24,7 @@ from contact_net.core.deformable.simulation import (
     Rejected,
     World,
     cached_mesh_file,
+    check_motion,
     check_state,
     path_positions,
     quiet_stdout,
@@ -228,25 +219,13 @@ def simulate(world: World, recipe: dict, seed: int) -> Record:
     slip = np.linalg.norm((final[anchored] - initial[anchored]) - displacement, axis=1)
     if np.max(slip) > 0.01:
         raise Rejected("anchor_slip", "an anchored node is more than 1 cm off its gripper")
-    if np.max(np.linalg.norm(final - initial, axis=1)) < MIN_MOTION_M:
-        raise Rejected("small_motion")
-    return Record(
-        kind="plasticine",
-        meta={
-            "generator": DERIVE_VERSION, "object_id": recipe_key("plasticine", recipe), "recipe": recipe,
-            "seed": seed, "hand": HANDS["plasticine"],
-            "physics": {**asdict(phys), "lame_mu_pa": rounded(phys.lame_mu_pa, 1),
-                        "lame_lambda_pa": rounded(phys.lame_lambda_pa, 1)},
-            "action": {"type": "pull", "cluster": cluster, "displacement_m": [rounded(v) for v in displacement]},
-            "yaw_rad": rounded(yaw), "n_nodes": len(initial), "sim_steps": world.steps,
-        },
-        arrays={
-            "nodes_initial": quantise_positions(initial),
-            "nodes_final": quantise_positions(final),
-            "grasp_nodes": anchored.astype(np.int32),
-            "gripper_displacement": displacement[None].astype(np.float32),
-        },
-    )
+    check_motion(final, initial)
+    physics = {**asdict(phys), "lame_mu_pa": rounded(phys.lame_mu_pa, 1),
+               "lame_lambda_pa": rounded(phys.lame_lambda_pa, 1)}
+    action = {"type": "pull", "cluster": cluster, "displacement_m": [rounded(v) for v in displacement]}
+    meta = record_meta("plasticine", recipe, seed, physics, action, yaw_rad=rounded(yaw), n_nodes=len(initial),
+                       sim_steps=world.steps)
+    return Record(kind="plasticine", meta=meta, arrays=node_arrays(initial, final, anchored, displacement[None]))
 
 
 def derive(record: Record) -> Example:

@@ -13,20 +13,24 @@ import numpy as np
 from scipy.spatial.transform import Rotation
 
 from contact_net.core.deformable.common import (
-    DERIVE_VERSION,
-    HANDS,
-    MIN_MOTION_M,
     dequantise_positions,
     dequantise_quaternions,
     quantise_positions,
     quantise_quaternions,
-    recipe_key,
+    record_meta,
     rounded,
     seed_of,
     unit,
 )
 from contact_net.core.deformable.derivation import build_example, fps
-from contact_net.core.deformable.simulation import TIMESTEP_S, Rejected, World, check_state, path_positions
+from contact_net.core.deformable.simulation import (
+    TIMESTEP_S,
+    Rejected,
+    World,
+    check_motion,
+    check_state,
+    path_positions,
+)
 from contact_net.core.example import N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
 
@@ -178,17 +182,12 @@ def simulate(world: World, recipe: dict, seed: int) -> Record:
     tails = pos1 + rot1.apply(np.array([0.0, 0.0, -pitch / 2]))
     if np.max(np.linalg.norm(tips[:-1] - tails[1:], axis=1)) > 0.5 * r:
         raise Rejected("unstable", "the rope's joints came apart")
-    if np.max(np.linalg.norm(pos1 - pos0, axis=1)) < MIN_MOTION_M:
-        raise Rejected("small_motion")
+    check_motion(pos1, pos0)
+    action = {"type": "move", "distance_m": rounded(distance), "turn_rad": rounded(turn), "lift_m": rounded(lift),
+              "put_down": put_down}
     return Record(
         kind="rope",
-        meta={
-            "generator": DERIVE_VERSION, "object_id": recipe_key("rope", recipe), "recipe": recipe, "seed": seed,
-            "hand": HANDS["rope"], "physics": asdict(phys),
-            "action": {"type": "move", "distance_m": rounded(distance), "turn_rad": rounded(turn),
-                       "lift_m": rounded(lift), "put_down": put_down},
-            "n_segments": n, "sim_steps": world.steps,
-        },
+        meta=record_meta("rope", recipe, seed, asdict(phys), action, n_segments=n, sim_steps=world.steps),
         arrays={
             "segments_initial_pos": quantise_positions(pos0),
             "segments_initial_quat": quantise_quaternions(quat0),

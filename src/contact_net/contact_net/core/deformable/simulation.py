@@ -13,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from contact_net.core.dataset_format import atomic_write, cache_dir
+from contact_net.core.deformable.common import MIN_MOTION_M
 
 TIMESTEP_S = 1.0 / 240.0
 
@@ -147,6 +148,12 @@ def check_state(final: np.ndarray, initial: np.ndarray) -> None:
         raise Rejected("unstable", "nodes flew away")
     if np.min(final[:, 2]) < -0.01:
         raise Rejected("penetration", f"a node is {-np.min(final[:, 2]):.3f} m below the table")
+
+
+def check_motion(final: np.ndarray, initial: np.ndarray) -> None:
+    """Reject an example whose largest point displacement is below :data:`MIN_MOTION_M`."""
+    if np.max(np.linalg.norm(final - initial, axis=1)) < MIN_MOTION_M:
+        raise Rejected("small_motion")
 
 
 def yaw_quaternion(yaw: float) -> list[float]:
