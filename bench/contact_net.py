@@ -14,7 +14,7 @@ thread count (1, 2; ``torch.set_num_threads``), the median over ``--repeats`` of
 Targets on the 2-core development machine: compact ≤ 25 ms per query on 1 thread, paper ≤ 150 ms on 2.
 
 Quality (``--quality``): ``--objects`` meshes of pybullet_data's ``random_urdfs`` (never trained on:
-``contact_net.core.objects`` reserves them), sampled by the data generator's virtual sensor
+``contact_net.core.synthesis.objects`` reserves them), sampled by the data generator's virtual sensor
 (``contact_net.core.surface``), each with ``--motions`` random rigid target motions (translation 1-3 cm along a
 random direction plus a rotation of up to 0.3 rad about a random axis through the centroid), with the unseen
 Allegro hand. A query succeeds when the contacts of the best of K = 10 proposals realise the wrench implied by
@@ -24,11 +24,11 @@ with up to 4 contacts and the same program:
 
 - ``network``: the predictor as shipped (``selection="wrench"``): per proposal, the greedy wrench-aware choice
   among ``NMSConfig.candidates`` (24) points spread over the hottest decile of its heatmap
-  (``contact_net.core.predictor.select_candidates`` and ``greedy_contacts``);
+  (``contact_net.core.network.predictor.select_candidates`` and ``greedy_contacts``);
 - ``network_nms``: the network's 4 hottest NMS peaks (``selection="nms"``, the original's selection);
 - ``random_candidates``: the greedy choice among as many uniformly random points of the same region
   (``selection="random"``; the heatmap only orders them): what the heatmap contributes to the choice;
-- the geometric baseline (``contact_net.core.baseline``: the pusher where the surface moves into itself and
+- the geometric baseline (``contact_net.core.network.baseline``: the pusher where the surface moves into itself and
   its antipodal point) with one antipodal pair (2 contacts, the issue's baseline) and with two pairs (4
   contacts, as many as the network may use).
 
@@ -76,7 +76,7 @@ def hand_cloud_or_standin(name: str) -> tuple[np.ndarray, str]:
 
         return np.asarray(hand_cloud(name), np.float32), name
     except Exception:  # noqa: BLE001 - any failure: fall back to the stand-in (latency does not depend on it)
-        from contact_net.core.synthetic import palm_hand_cloud
+        from contact_net.core.synthesis.synthetic import palm_hand_cloud
 
         return palm_hand_cloud(), "stand-in palm"
 
@@ -95,11 +95,11 @@ def _network(model, obj, hand, z) -> None:
 def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> list[dict]:
     import torch
 
-    from contact_net.core.checkpoint import save_checkpoint
-    from contact_net.core.config import NetConfig
-    from contact_net.core.model import ContactNet, encode_inputs
-    from contact_net.core.predictor import ContactPredictor, ContactQuery
-    from contact_net.core.synthetic import box_example
+    from contact_net.core.network.checkpoint import save_checkpoint
+    from contact_net.core.network.config import NetConfig
+    from contact_net.core.network.model import ContactNet, encode_inputs
+    from contact_net.core.network.predictor import ContactPredictor, ContactQuery
+    from contact_net.core.synthesis.synthetic import box_example
 
     example = box_example(0)
     hand, hand_name = hand_cloud_or_standin("leap_hand")
@@ -150,8 +150,8 @@ def random_motion(points: np.ndarray, rng: np.random.Generator) -> np.ndarray:
 def evaluation_clouds(count: int, seed: int) -> list[tuple[str, np.ndarray, np.ndarray]]:
     import trimesh
 
-    from contact_net.core.objects import evaluation_objects
     from contact_net.core.surface import SamplingError, sample_surface
+    from contact_net.core.synthesis.objects import evaluation_objects
 
     objects = evaluation_objects()
     rng = np.random.default_rng(seed)
@@ -179,9 +179,9 @@ SOURCES = (("network, wrench-aware selection", "network"), ("network, NMS only",
 
 def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: float, seed: int,
             samples: int) -> dict:
-    from contact_net.core.baseline import baseline_residual
     from contact_net.core.example import physics_vector
-    from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+    from contact_net.core.network.baseline import baseline_residual
+    from contact_net.core.network.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
 
     predictor = ContactPredictor(checkpoint, hand_cloud=hand_cloud_lookup())
     variants = {"network": predictor, **{

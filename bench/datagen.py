@@ -9,7 +9,7 @@ hands) is generated through ``contact_net.datagen`` — Ray jobs, shards written
 a small warm-up plan (imports, hand models) so that the timed plan measures steady state; Ray's start-up
 is reported apart. Rate = kept examples / wall time from the first submit to the last result.
 
-Deformable: ``contact_net.core.deformable.generate`` in this process (one core), ``--cloth``,
+Deformable: ``contact_net.core.synthesis.deformable.generate`` in this process (one core), ``--cloth``,
 ``--plasticine`` and ``--rope`` examples from seeded recipes; stored bytes from the shard files.
 
 Projection: the one-core time of each kind's count (rigid: requested × measured yield) at its measured rate,
@@ -63,7 +63,7 @@ def rigid_run(workers: int, cfg, warm_cfg, root: Path) -> dict:
 
 def derive_costs(directory: Path, cache: Path) -> dict:
     """ms per example to derive a set in a fresh process state (first epoch) and to read it from the cache."""
-    from contact_net.core import dataset_format, derive_cache, rigid
+    from contact_net.core.synthesis import dataset_format, derive_cache, rigid
 
     rigid._object_model.cache_clear()  # as in a new process: object models are rebuilt
     ds = dataset_format.Dataset(directory)
@@ -81,7 +81,7 @@ def derive_costs(directory: Path, cache: Path) -> dict:
 
 
 def deformable_rate(kind: str, n: int, seed: int, root: Path) -> dict:
-    from contact_net.core import dataset_format, deformable
+    from contact_net.core.synthesis import dataset_format, deformable
 
     per_task = min(n, 4)
     recipes = deformable.sample_recipes(kind, np.random.default_rng(seed), max(1, -(-n // per_task)))

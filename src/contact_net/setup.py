@@ -6,7 +6,7 @@ setup(
     name=PACKAGE,
     version="0.1.0",
     packages=find_packages(exclude=["test"]),
-    # The shipped network checkpoint and its model card (contact_net.core.predictor.shipped_checkpoint).
+    # The shipped network checkpoint and its model card (contact_net.core.network.predictor.shipped_checkpoint).
     package_data={PACKAGE: ["checkpoints/*.safetensors", "checkpoints/*.md"]},
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{PACKAGE}"]),

@@ -13,7 +13,7 @@ HAND = "test_hand"
 
 @pytest.fixture(scope="session")
 def hand_cloud() -> np.ndarray:
-    from contact_net.core.synthetic import palm_hand_cloud
+    from contact_net.core.synthesis.synthetic import palm_hand_cloud
 
     return palm_hand_cloud()
 
@@ -30,7 +30,7 @@ def hand_lookup(hand_cloud):
 
 @pytest.fixture(scope="session")
 def boxes():
-    from contact_net.core.synthetic import box_examples
+    from contact_net.core.synthesis.synthetic import box_examples
 
     return box_examples(24, seed=1, hand=HAND)
 
@@ -39,9 +39,9 @@ def boxes():
 def compact_checkpoint(tmp_path_factory) -> Path:
     import torch
 
-    from contact_net.core.checkpoint import save_checkpoint
-    from contact_net.core.config import NetConfig
-    from contact_net.core.model import ContactNet
+    from contact_net.core.network.checkpoint import save_checkpoint
+    from contact_net.core.network.config import NetConfig
+    from contact_net.core.network.model import ContactNet
 
     torch.manual_seed(0)
     cfg = NetConfig.preset("compact")
@@ -51,6 +51,6 @@ def compact_checkpoint(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def predictor(compact_checkpoint, hand_lookup):
-    from contact_net.core.predictor import ContactPredictor
+    from contact_net.core.network.predictor import ContactPredictor
 
     return ContactPredictor(compact_checkpoint, hand_cloud=hand_lookup)

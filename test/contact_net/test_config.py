@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from contact_net.core.config import ExperimentConfig, NetConfig, TrainConfig, load_config, save_config
+from contact_net.core.network.config import ExperimentConfig, NetConfig, TrainConfig, load_config, save_config
 
 ROOT = Path(__file__).resolve().parents[2]
 

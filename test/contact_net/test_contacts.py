@@ -7,8 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact_net.core.baseline import antipodal_partner, baseline_residual, geometric_contacts
-from contact_net.core.predictor import (
+from contact_net.core.network.baseline import antipodal_partner, baseline_residual, geometric_contacts
+from contact_net.core.network.predictor import (
     ContactQuery,
     FrictionConeProgram,
     NMSConfig,
@@ -16,7 +16,7 @@ from contact_net.core.predictor import (
     grasp_matrix,
     select_contacts,
 )
-from contact_net.core.synthetic import box_cloud
+from contact_net.core.synthesis.synthetic import box_cloud
 
 
 def sphere(n=2048, r=0.05, seed=0):
@@ -119,7 +119,7 @@ def test_hull_mass_properties_match_the_example_module():
     import trimesh
 
     from contact_net.core.example import hull_inertia
-    from contact_net.core.predictor import _hull_centroid_inertia
+    from contact_net.core.network.predictor import _hull_centroid_inertia
 
     rng = np.random.default_rng(3)
     pts, _ = box_cloud(np.array([0.05, 0.03, 0.02]), 2048, rng)

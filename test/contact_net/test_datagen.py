@@ -8,7 +8,7 @@ import json
 import pytest
 
 from contact_net import datagen
-from contact_net.core import dataset_format
+from contact_net.core.synthesis import dataset_format
 
 # Rope examples cost ~0.2 s each: the cheapest real generator for end-to-end runs.
 SMALL = datagen.GenerateConfig(rope=12, rope_per_object=6, deformable_task_size=3, shard_size=3, seed=4)

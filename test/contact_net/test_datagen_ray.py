@@ -6,7 +6,7 @@ from __future__ import annotations
 import pytest
 
 from contact_net import datagen
-from contact_net.core import dataset_format
+from contact_net.core.synthesis import dataset_format
 
 CONFIG = datagen.GenerateConfig(rigid=8, rope=6, examples_per_object=4, rope_per_object=3, deformable_task_size=3,
                                 shard_size=4, seed=2, job_seconds=0.1)

@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from contact_net.core import dataset_format, derive_cache
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
+from contact_net.core.synthesis import dataset_format, derive_cache
 
 
 def _records(n: int = 7, seed: int = 0) -> list[Record]:

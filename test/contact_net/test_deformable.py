@@ -8,9 +8,9 @@ import json
 import numpy as np
 import pytest
 
-from contact_net.core import deformable
-from contact_net.core.deformable import cloth, common, plasticine
 from contact_net.core.example import N_POINTS, PHYSICS_SLOTS
+from contact_net.core.synthesis import deformable
+from contact_net.core.synthesis.deformable import cloth, common, plasticine
 
 
 @pytest.fixture(autouse=True)

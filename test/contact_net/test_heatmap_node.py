@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 
 from contact_common.errors import error_code
-from contact_net.core.synthetic import box_cloud
+from contact_net.core.synthesis.synthetic import box_cloud
 
 from .conftest import HAND
 
@@ -146,7 +146,7 @@ def test_default_checkpoint_serves_or_the_node_says_why(launch, ros, tmp_path):
     one serves a real hand's request, or, where none is shipped, the node starts and answers
     CHECKPOINT_UNAVAILABLE."""
     from contact_interfaces.srv import PredictContacts
-    from contact_net.core.predictor import shipped_checkpoint
+    from contact_net.core.network.predictor import shipped_checkpoint
 
     bad = launch("heatmap_node", params={"checkpoint": str(tmp_path / "missing.safetensors")},
                  node_name="heatmap_missing")

@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 
 from contact_net import datagen
-from contact_net.core import dataset_format, generators
 from contact_net.core.example import Example
-from contact_net.core.loader import ExampleStream, collate
+from contact_net.core.synthesis import dataset_format, generators
+from contact_net.core.synthesis.loader import ExampleStream, collate
 
 CONFIG = datagen.GenerateConfig(rope=10, rope_per_object=5, deformable_task_size=2, shard_size=2, seed=8)
 

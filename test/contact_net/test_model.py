@@ -9,10 +9,10 @@ import numpy as np
 import pytest
 import torch
 
-from contact_net.core.checkpoint import load_checkpoint, load_model, read_metadata, save_checkpoint
-from contact_net.core.config import NetConfig, TrainConfig
 from contact_net.core.example import physics_vector
-from contact_net.core.model import ContactNet, contact_loss, encode_inputs, parameter_count, physics_features
+from contact_net.core.network.checkpoint import load_checkpoint, load_model, read_metadata, save_checkpoint
+from contact_net.core.network.config import NetConfig, TrainConfig
+from contact_net.core.network.model import ContactNet, contact_loss, encode_inputs, parameter_count, physics_features
 
 
 def batch(example, hand, cfg, b=2):

@@ -1,4 +1,4 @@
-"""contact_net.core.objects: procedural rigid objects (every family watertight, normalised, COM at the origin,
+"""contact_net.core.synthesis.objects: procedural rigid objects (every family watertight, normalised, COM at the origin,
 deterministic), low-volume rejection, repair, CoACD collision parts, and the reserved evaluation objects."""
 
 from __future__ import annotations
@@ -11,7 +11,7 @@ import pybullet_data
 import pytest
 import trimesh
 
-from contact_net.core import objects
+from contact_net.core.synthesis import objects
 
 SCALE = 0.1
 

@@ -7,8 +7,8 @@ import numpy as np
 import pytest
 import torch
 
-from contact_net.core.config import SetAbstractionConfig
-from contact_net.core.pointnet import (
+from contact_net.core.network.config import SetAbstractionConfig
+from contact_net.core.network.pointnet import (
     Dense,
     PointNet,
     SetAbstraction,
@@ -46,8 +46,8 @@ def test_fps_is_deterministic_and_matches_the_definition():
 
 def test_compiled_three_nearest_matches_the_distance_matrix():
     """The CPU's running top three finds the neighbours that sorting the full distance matrix finds."""
-    from contact_net.core.kernels import three_nearest
-    from contact_net.core.pointnet import square_distance
+    from contact_net.core.network.kernels import three_nearest
+    from contact_net.core.network.pointnet import square_distance
 
     rng = np.random.default_rng(4)
     xyz = rng.normal(size=(2, 700, 3)).astype(np.float32)
@@ -61,7 +61,7 @@ def test_compiled_three_nearest_matches_the_distance_matrix():
 
 def test_compiled_fps_gives_the_torch_loops_samples():
     """The CPU kernel and the device loop must agree exactly (a checkpoint trained on one runs on the other)."""
-    from contact_net.core.pointnet import _fps_torch
+    from contact_net.core.network.pointnet import _fps_torch
 
     rng = np.random.default_rng(3)
     for shape, m in (((3, 2048, 3), 512), ((2, 512, 3), 128)):

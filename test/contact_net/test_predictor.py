@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 
 from contact_common.errors import ContactError, error_code
-from contact_net.core.predictor import ContactPredictor, ContactQuery
-from contact_net.core.synthetic import box_cloud
+from contact_net.core.network.predictor import ContactPredictor, ContactQuery
+from contact_net.core.synthesis.synthetic import box_cloud
 
 from .conftest import HAND
 

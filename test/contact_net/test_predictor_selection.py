@@ -9,7 +9,7 @@ import pytest
 import torch
 
 from contact_net.core.example import physics_vector, wrench_from_motion
-from contact_net.core.predictor import (
+from contact_net.core.network.predictor import (
     ContactPredictor,
     ContactQuery,
     FrictionConeProgram,
@@ -21,7 +21,7 @@ from contact_net.core.predictor import (
     rigid_reference,
     select_contacts,
 )
-from contact_net.core.synthetic import box_cloud
+from contact_net.core.synthesis.synthetic import box_cloud
 
 from .conftest import HAND
 from .test_predictor import query_for

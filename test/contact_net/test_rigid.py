@@ -1,4 +1,4 @@
-"""contact_net.core.rigid: hierarchical rigid sampling (palm pose, per-finger IK, combination, friction-cone
+"""contact_net.core.synthesis.rigid: hierarchical rigid sampling (palm pose, per-finger IK, combination, friction-cone
 forces, wrench, motion, region mask), determinism of records and derived examples, compact records, the
 kinematic and penetration consistency of the stored hand pose, and the refusals (evaluation objects and the
 Allegro hand)."""
@@ -11,9 +11,10 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_net.core import hands, objects, rigid
+from contact_net.core import hands
 from contact_net.core.example import MAX_CONTACTS, Example, fit_rigid_transform
 from contact_net.core.record import Record
+from contact_net.core.synthesis import objects, rigid
 
 RECIPE = {"family": "capsule", "params": {"radius": 0.25, "length": 1.0}, "seed": 0}
 HANDS = ("leap_hand", "kg3_gripper", "parallel_gripper")

@@ -7,7 +7,8 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from contact_net.core import objects, surface
+from contact_net.core import surface
+from contact_net.core.synthesis import objects
 
 MUG = {"family": "mug", "params": {"radius": 0.4, "height": 1.0, "wall": 0.06, "bottom": 0.08,
                                    "handle_radius": 0.25, "handle_thickness": 0.05}, "seed": 0}

@@ -9,8 +9,8 @@ import numpy as np
 import pytest
 import torch
 
-from contact_net.core.checkpoint import load_checkpoint
-from contact_net.core.config import NetConfig, TrainConfig
+from contact_net.core.network.checkpoint import load_checkpoint
+from contact_net.core.network.config import NetConfig, TrainConfig
 from contact_net.training.data import BatchStream, ObjectSplit, is_held_out, object_key, prepare_batch, subset
 from contact_net.training.metrics_log import read_log
 from contact_net.training.model_card import QUALITY_BEGIN, export_checkpoint, write_model_card

@@ -1,5 +1,5 @@
-"""contact_net.core.validate: pybullet agrees with the rigid dynamics model on correct labels and catches wrong
-ones (flipped forces, flipped or foreign motion)."""
+"""contact_net.core.synthesis.validate: pybullet agrees with the rigid dynamics model on correct labels and catches
+wrong ones (flipped forces, flipped or foreign motion)."""
 
 from __future__ import annotations
 
@@ -8,9 +8,9 @@ import dataclasses
 import numpy as np
 import pytest
 
-from contact_net.core import rigid
 from contact_net.core.example import fit_rigid_transform, hull_inertia, rigid_motion
-from contact_net.core.validate import DEFAULT_THRESHOLD, RigidValidator, validate
+from contact_net.core.synthesis import rigid
+from contact_net.core.synthesis.validate import DEFAULT_THRESHOLD, RigidValidator, validate
 
 RECIPE = {"family": "l_shape", "params": {"long": 1.0, "short": 0.6, "thickness": 0.2, "width": 0.3}, "seed": 0}
 

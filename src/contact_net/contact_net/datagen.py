@@ -3,12 +3,12 @@
     contact_net generate OUT --rigid 22500 --cloth 800 --plasticine 800 --rope 400 --seed 0
 
 The request becomes a *plan*: an ordered list of generator tasks (one object instance each, see
-``contact_net.core.rigid`` / ``contact_net.core.deformable``), each deterministic given itself, grouped
-into shards of about ``--shard-size`` examples of one kind. Tasks run as Ray remote functions — the same
+``contact_net.core.synthesis.rigid`` / ``contact_net.core.synthesis.deformable``), each deterministic given
+itself, grouped into shards of about ``--shard-size`` examples of one kind. Tasks run as Ray remote functions — the same
 code path on this machine (``ray.init(num_cpus=workers)``, the default) and on a cluster (``--address``) —
 batched into jobs of a few seconds each; the driver collects jobs as they finish and writes a shard as soon
-as all its jobs are in (:mod:`contact_net.core.dataset_format`). A re-run with the same request skips the shards
-the manifest lists as done (checksums verified) and finishes the rest, so an interrupted run resumes, and
+as all its jobs are in (:mod:`contact_net.core.synthesis.dataset_format`). A re-run with the same request skips
+the shards the manifest lists as done (checksums verified) and finishes the rest, so an interrupted run resumes, and
 the result is byte-identical to an uninterrupted one. ``--no-ray`` runs the same jobs in this process.
 
 Afterwards the dataset card (``card.md``, ``card.json``, ``card/*.png``) is written (``contact_net dataset``).
@@ -29,7 +29,7 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core import dataset_format, deformable, generators, objects
+from contact_net.core.synthesis import dataset_format, deformable, generators, objects
 from contact_net.dataset_cli import write_card
 
 KINDS = ("rigid", "cloth", "plasticine", "rope")

@@ -18,7 +18,7 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core import dataset_format, generators
+from contact_net.core.synthesis import dataset_format, generators
 
 # Numeric meta fields that are identifiers or bookkeeping, not parameters worth a range in the card.
 _NOT_PARAMETERS = {"seed", "cloud_seed", "task_seed", "attempt", "sim_steps"}
@@ -91,7 +91,7 @@ def card_data(directory: Path) -> dict[str, Any]:
 
 
 def validation_agreement(stats: dict[str, int]) -> dict[str, Any]:
-    """Physical validation of rigid candidates (``contact_net.core.validate``): of the candidates that reached
+    """Physical validation of rigid candidates (``contact_net.core.synthesis.validate``): of the candidates that reached
     the pybullet check, the fraction whose labelled forces reproduce the labelled motion (the rest are
     dropped as ``validation_failed``)."""
     kept, failed = int(stats.get("kept", 0)), int(stats.get("validation_failed", 0))

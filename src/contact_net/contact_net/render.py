@@ -22,8 +22,8 @@ import numpy as np
 
 from contact_common.errors import ContactError
 from contact_net.core.example import physics_vector
-from contact_net.core.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
-from contact_net.core.synthetic import box_cloud
+from contact_net.core.network.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+from contact_net.core.synthesis.synthetic import box_cloud
 
 
 def render_prediction(points: np.ndarray, prediction, path: str | Path, title: str = "",

@@ -32,14 +32,14 @@ import sys
 from collections.abc import Iterable
 from pathlib import Path
 
-from contact_net.core.config import TrainConfig, load_config
 from contact_net.core.example import Example
+from contact_net.core.network.config import TrainConfig, load_config
 from contact_net.training.data import ObjectSplit
 
 
 def open_shards(data_dir: str | Path, seed: int, val_fraction: float) -> tuple[Iterable[Example], Iterable[Example]]:
     """(training, held-out) re-iterables over the generated shards under ``data_dir``, split by object."""
-    from contact_net.core.loader import ExampleStream  # loads torch: not at import time (see main)
+    from contact_net.core.synthesis.loader import ExampleStream  # loads torch: not at import time (see main)
 
     data = ExampleStream(data_dir, seed=seed)
     return ObjectSplit(data, False, val_fraction, seed), ObjectSplit(ExampleStream(data_dir, seed=seed, shuffle=False),
@@ -73,7 +73,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: list[str] | None = None) -> int:
     os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")  # before torch loads OpenMP (see bench/contact_net.py)
     # The torch side is imported here, after the environment is set, not when the CLI module is.
-    from contact_net.core.checkpoint import load_checkpoint
+    from contact_net.core.network.checkpoint import load_checkpoint
     from contact_net.training.model_card import export_checkpoint, write_model_card
     from contact_net.training.trainer import train
 

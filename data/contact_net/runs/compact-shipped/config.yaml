@@ -1,4 +1,4 @@
-# contact_net experiment config 'compact' (contact_net.core.config); lengths in
+# contact_net experiment config 'compact' (contact_net.core.network.config); lengths in
 # normalised object units (the cloud inside [-1, 1]^3). Written by save_config.
 net:
   name: compact

@@ -199,7 +199,7 @@ def hand_urdf_path(name: str, folder: str | os.PathLike | None = None) -> Path:
 
 
 def _hands_cache(folder: str | os.PathLike | None) -> Path:
-    from contact_net.core.objects import cache_dir
+    from contact_net.core.synthesis.objects import cache_dir
 
     return Path(folder) if folder is not None else cache_dir() / "hands"
 

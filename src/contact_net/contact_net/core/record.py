@@ -3,7 +3,7 @@
 A record is small on purpose: a JSON-able ``meta`` (the recipe, scale, hand, seeds, friction, palm pose, joint
 positions by name, ...) and a few tiny arrays (contact indices into the derived cloud, contact points,
 forces, the wrench); everything else of an :class:`~contact_net.core.example.Example` (cloud, normals,
-regions, heatmaps, motion) is derived from it deterministically (``contact_net.core.rigid.derive``).
+regions, heatmaps, motion) is derived from it deterministically (``contact_net.core.synthesis.rigid.derive``).
 """
 
 from __future__ import annotations

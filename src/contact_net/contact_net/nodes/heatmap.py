@@ -2,7 +2,7 @@
 
 ``predict_contacts`` takes an object cloud with normals, a hand name, a target motion (per-point displacement or
 a rigid pose delta), a region mask, the object type and physical properties, and answers with ``num_samples``
-proposals of the network (``contact_net.core.predictor``): per-point contact and force heatmaps on the request's
+proposals of the network (``contact_net.core.network.predictor``): per-point contact and force heatmaps on the request's
 points, the contacts selected on them, the contact forces (for rigid objects from a friction-cone program that
 realises the wrench implied by the motion, with its residual), best first. Each request is answered with the
 project's error convention; a bad request never stops the node. The best proposal is also published, latched,
@@ -89,8 +89,8 @@ def physics_from_request(request) -> np.ndarray:
 
 
 def query_from_request(request):
-    """Request message → :class:`~contact_net.core.predictor.ContactQuery` (metres, the request's frame)."""
-    from contact_net.core.predictor import ContactQuery
+    """Request message → :class:`~contact_net.core.network.predictor.ContactQuery` (metres, the request's frame)."""
+    from contact_net.core.network.predictor import ContactQuery
 
     frame = request.header.frame_id
     cloud_frame = request.object_cloud.header.frame_id
@@ -150,7 +150,7 @@ class HeatmapNode(Node):
     def _load(self, p: dict) -> None:
         import torch
 
-        from contact_net.core.predictor import ContactPredictor, hand_cloud_lookup
+        from contact_net.core.network.predictor import ContactPredictor, hand_cloud_lookup
 
         if int(p["threads"]) > 0:
             torch.set_num_threads(int(p["threads"]))

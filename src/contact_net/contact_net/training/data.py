@@ -8,9 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core.config import NetConfig, TrainConfig
 from contact_net.core.example import Example
 from contact_net.core.hands import hand_cloud
+from contact_net.core.network.config import NetConfig, TrainConfig
 
 HandCloudFn = Callable[[str], np.ndarray]
 PER_POINT_FIELDS = ("points", "normals", "region_id", "region_mask", "motion", "heatmap", "forcemap")
@@ -102,7 +102,7 @@ def prepare_batch(examples: Sequence[Example], hands: HandCloudFn, net: NetConfi
     """
     import torch  # with the network, only when batches are made: this module is also the CLI's data side
 
-    from contact_net.core.model import encode_inputs
+    from contact_net.core.network.model import encode_inputs
 
     objs, heats, forces = [], [], []
     hand_names: list[str] = []

@@ -8,9 +8,9 @@ import shutil
 from pathlib import Path
 from typing import Any
 
-from contact_net.core.checkpoint import load_checkpoint, save_checkpoint
-from contact_net.core.model import ContactNet, parameter_count
-from contact_net.core.predictor import shipped_checkpoint
+from contact_net.core.network.checkpoint import load_checkpoint, save_checkpoint
+from contact_net.core.network.model import ContactNet, parameter_count
+from contact_net.core.network.predictor import shipped_checkpoint
 from contact_net.training.metrics_log import read_log
 
 QUALITY_BEGIN, QUALITY_END = "<!-- quality:begin -->", "<!-- quality:end -->"
@@ -81,7 +81,7 @@ def write_model_card(run_dir: str | Path, data_dir: str | Path | None = None) ->
         "",
         f"The contact/force heatmap network (REFERENCE.md §1) in its `{net.name}` configuration: "
         f"{parameter_count(ContactNet(net)):,} parameters, `model.safetensors` {size_mb:.1f} MB (weights + "
-        "config; `contact_net.core.checkpoint`). Trained on the data-synthesis shards only; the evaluation "
+        "config; `contact_net.core.network.checkpoint`). Trained on the data-synthesis shards only; the evaluation "
         "objects (pybullet_data `random_urdfs`) and the Allegro hand are never trained on.",
         "",
         "## Training",

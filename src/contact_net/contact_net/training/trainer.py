@@ -13,10 +13,10 @@ from typing import Any
 import numpy as np
 import torch
 
-from contact_net.core.checkpoint import load_checkpoint, save_checkpoint
-from contact_net.core.config import ExperimentConfig, NetConfig, TrainConfig, save_config
 from contact_net.core.example import Example
-from contact_net.core.model import ContactNet, contact_loss
+from contact_net.core.network.checkpoint import load_checkpoint, save_checkpoint
+from contact_net.core.network.config import ExperimentConfig, NetConfig, TrainConfig, save_config
+from contact_net.core.network.model import ContactNet, contact_loss
 from contact_net.training.data import BatchStream, HandCache, HandCloudFn, default_hand_cloud, prepare_batch
 from contact_net.training.metrics_log import append_log, truncate_log
 from contact_net.training.model_card import plot_losses

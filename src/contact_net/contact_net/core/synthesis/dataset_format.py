@@ -33,8 +33,8 @@ resumes only the same plan); ``shards`` (per shard: name, kind, task range ``[fi
 ``"done"`` or ``"pending"``, record count, per file bytes and sha256, the generator counters, elapsed
 seconds); ``stats`` (counters summed per kind over done shards). Written atomically after every shard.
 
-The cache of derived examples is :mod:`contact_net.core.derive_cache`; the generators that write and
-derive records by kind are :mod:`contact_net.core.generators`.
+The cache of derived examples is :mod:`contact_net.core.synthesis.derive_cache`; the generators that write and
+derive records by kind are :mod:`contact_net.core.synthesis.generators`.
 """
 
 from __future__ import annotations

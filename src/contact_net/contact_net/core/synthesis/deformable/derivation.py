@@ -12,9 +12,9 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_net.core import surface
-from contact_net.core.deformable.common import HANDS
 from contact_net.core.example import MAX_CONTACTS, Example
 from contact_net.core.record import Record
+from contact_net.core.synthesis.deformable.common import HANDS
 
 
 @dataclass(frozen=True)

@@ -447,7 +447,7 @@ class ContactPredictor:
                  forces: FrictionConeProgram | None = None, num_threads: int = 0, selection: str = "wrench"):
         import torch
 
-        from contact_net.core.checkpoint import load_checkpoint
+        from contact_net.core.network.checkpoint import load_checkpoint
 
         if selection not in SELECTIONS:
             raise ValueError(f"selection must be one of {SELECTIONS}, got {selection!r}")
@@ -472,7 +472,7 @@ class ContactPredictor:
         self.forces = forces or FrictionConeProgram()
         self._hand_features: dict[str, object] = {}
         if self.device.type == "cpu":
-            from contact_net.core.kernels import warm_up
+            from contact_net.core.network.kernels import warm_up
 
             warm_up()  # the encoder's compiled geometry: compile or load now, not inside the first query
 
@@ -560,7 +560,7 @@ class ContactPredictor:
         """K = ``num_samples`` proposals, best first (see the module docstring). Raises ContactError."""
         import torch
 
-        from contact_net.core.model import encode_inputs
+        from contact_net.core.network.model import encode_inputs
 
         t_start = time.perf_counter()
         timings: dict[str, float] = {}

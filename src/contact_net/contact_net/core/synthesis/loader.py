@@ -3,8 +3,8 @@
 Each epoch visits every done shard of the wanted kinds once, in a seeded random order; shards are dealt
 round-robin to (distributed rank × data-loader worker), so every process reads whole shards, memory-mapped,
 and no two read the same one. Within a process, examples pass through a seeded shuffle buffer. Examples are
-derived through :class:`contact_net.core.derive_cache.DeriveCache`: the first epoch derives and stores each shard,
-later epochs only memory-map.
+derived through :class:`contact_net.core.synthesis.derive_cache.DeriveCache`: the first epoch derives and stores
+each shard, later epochs only memory-map.
 
     stream = ExampleStream("data/reference", kinds=("rigid", "cloth"), seed=0)
     loader = torch.utils.data.DataLoader(stream, batch_size=32, num_workers=2, collate_fn=collate)
@@ -23,11 +23,11 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core.dataset_format import Dataset
-from contact_net.core.derive_cache import DeriveCache
 from contact_net.core.example import Example
-from contact_net.core.generators import derive_record
 from contact_net.core.record import Record
+from contact_net.core.synthesis.dataset_format import Dataset
+from contact_net.core.synthesis.derive_cache import DeriveCache
+from contact_net.core.synthesis.generators import derive_record
 
 try:  # torch is a training dependency; the stream also works as a plain iterable without it
     from torch.utils.data import IterableDataset as _Base

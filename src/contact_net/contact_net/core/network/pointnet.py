@@ -43,14 +43,15 @@ def square_distance(a: Tensor, b: Tensor) -> Tensor:
 def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     """Indices ``(B, npoint)`` of farthest-point samples of ``xyz (B, N, 3)``, starting at point 0.
 
-    On the CPU the loop is compiled (:func:`~contact_net.core.kernels.farthest_point_indices`, about 1.4 ms for 512
-    of 2048 points); on other devices it runs in torch on the device (:func:`_fps_torch`, the same samples).
+    On the CPU the loop is compiled (:func:`~contact_net.core.network.kernels.farthest_point_indices`, about
+    1.4 ms for 512 of 2048 points); on other devices it runs in torch on the device (:func:`_fps_torch`, the same
+    samples).
     """
     n = xyz.shape[1]
     if npoint > n:
         raise ValueError(f"farthest_point_sample: {npoint} samples from {n} points")
     if xyz.device.type == "cpu":
-        from contact_net.core.kernels import farthest_point_indices
+        from contact_net.core.network.kernels import farthest_point_indices
 
         pts = np.ascontiguousarray(xyz.detach().float().numpy())
         return torch.from_numpy(farthest_point_indices(pts, npoint))
@@ -103,7 +104,7 @@ def three_nn_interpolate(xyz: Tensor, known_xyz: Tensor, known: Tensor) -> Tenso
         return known.expand(-1, xyz.shape[1], -1)
     k = min(3, m)
     if xyz.device.type == "cpu" and k == 3:  # the geometry carries no gradient: compiled, on plain arrays
-        from contact_net.core.kernels import three_nearest
+        from contact_net.core.network.kernels import three_nearest
 
         idx_np, d2_np = three_nearest(np.ascontiguousarray(xyz.detach().float().numpy()),
                                       np.ascontiguousarray(known_xyz.detach().float().numpy()))

@@ -6,7 +6,7 @@ a force vector. A conditional VAE makes the prediction multi-modal: training enc
 into a 64-d latent (posterior φ_q), inference draws the latent from the standard-normal prior, one draw per
 proposal.
 
-Modules (sizes from :class:`~contact_net.core.config.NetConfig`):
+Modules (sizes from :class:`~contact_net.core.network.config.NetConfig`):
 
 - Γ, the physical-property encoder: one small MLP per property slot, registered in an ``nn.ModuleList``
   (the original kept them in a Python list, so they were never trained or saved), averaged over the present
@@ -32,9 +32,9 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
-from contact_net.core.config import NetConfig, TrainConfig
 from contact_net.core.example import PHYSICS_SLOTS
-from contact_net.core.pointnet import (
+from contact_net.core.network.config import NetConfig, TrainConfig
+from contact_net.core.network.pointnet import (
     Dense,
     FeaturePropagation,
     Level,

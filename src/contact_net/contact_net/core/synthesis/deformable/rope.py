@@ -12,7 +12,9 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from contact_net.core.deformable.common import (
+from contact_net.core.example import N_POINTS, Example, physics_vector
+from contact_net.core.record import Record
+from contact_net.core.synthesis.deformable.common import (
     dequantise_positions,
     dequantise_quaternions,
     quantise_positions,
@@ -22,8 +24,8 @@ from contact_net.core.deformable.common import (
     seed_of,
     unit,
 )
-from contact_net.core.deformable.derivation import build_example, fps
-from contact_net.core.deformable.simulation import (
+from contact_net.core.synthesis.deformable.derivation import build_example, fps
+from contact_net.core.synthesis.deformable.simulation import (
     TIMESTEP_S,
     Rejected,
     World,
@@ -31,8 +33,6 @@ from contact_net.core.deformable.simulation import (
     check_state,
     path_positions,
 )
-from contact_net.core.example import N_POINTS, Example, physics_vector
-from contact_net.core.record import Record
 
 
 @dataclass(frozen=True)

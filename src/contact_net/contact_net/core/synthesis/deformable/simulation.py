@@ -12,8 +12,8 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.dataset_format import atomic_write, cache_dir
-from contact_net.core.deformable.common import MIN_MOTION_M
+from contact_net.core.synthesis.dataset_format import atomic_write, cache_dir
+from contact_net.core.synthesis.deformable.common import MIN_MOTION_M
 
 TIMESTEP_S = 1.0 / 240.0
 

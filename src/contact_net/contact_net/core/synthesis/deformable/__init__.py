@@ -1,6 +1,6 @@
 """Deformable examples: cloth (2-D), plasticine (3-D) and rope (1-D), simulated in pybullet.
 
-Each kind has the generator API of ``contact_net.core.rigid``: ``generate(task) -> GenResult`` with a task
+Each kind has the generator API of ``contact_net.core.synthesis.rigid``: ``generate(task) -> GenResult`` with a task
 ``{"kind": "cloth" | "plasticine" | "rope", "recipe": {...}, "seed": int, "count": int}`` and
 ``derive(record) -> Example``.
 
@@ -74,14 +74,14 @@ from typing import Any
 
 import numpy as np
 
-from contact_net.core.deformable import cloth, plasticine, rope
-from contact_net.core.deformable.cloth import ClothPhysics
-from contact_net.core.deformable.common import DERIVE_VERSION, HANDS, POSITION_STEP_M, recipe_key
-from contact_net.core.deformable.plasticine import PlasticinePhysics
-from contact_net.core.deformable.rope import RopePhysics
-from contact_net.core.deformable.simulation import Rejected, World
 from contact_net.core.example import Example
 from contact_net.core.record import GenResult, Record
+from contact_net.core.synthesis.deformable import cloth, plasticine, rope
+from contact_net.core.synthesis.deformable.cloth import ClothPhysics
+from contact_net.core.synthesis.deformable.common import DERIVE_VERSION, HANDS, POSITION_STEP_M, recipe_key
+from contact_net.core.synthesis.deformable.plasticine import PlasticinePhysics
+from contact_net.core.synthesis.deformable.rope import RopePhysics
+from contact_net.core.synthesis.deformable.simulation import Rejected, World
 
 __all__ = [
     "DERIVE_VERSION",

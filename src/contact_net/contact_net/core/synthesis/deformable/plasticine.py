@@ -11,15 +11,24 @@ from typing import Any
 import numpy as np
 
 from contact_net.core import surface
-from contact_net.core.deformable.common import dequantise_positions, node_arrays, record_meta, rounded, seed_of, unit
-from contact_net.core.deformable.derivation import (
+from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
+from contact_net.core.record import Record
+from contact_net.core.synthesis.deformable.common import (
+    dequantise_positions,
+    node_arrays,
+    record_meta,
+    rounded,
+    seed_of,
+    unit,
+)
+from contact_net.core.synthesis.deformable.derivation import (
     SurfaceSample,
     build_example,
     check_nodes,
     sample_surface,
     vertex_normals,
 )
-from contact_net.core.deformable.simulation import (
+from contact_net.core.synthesis.deformable.simulation import (
     TIMESTEP_S,
     Rejected,
     World,
@@ -31,8 +40,6 @@ from contact_net.core.deformable.simulation import (
     vtk_text,
     yaw_quaternion,
 )
-from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
-from contact_net.core.record import Record
 
 PLASTICINE_CLUSTERS = 100
 PLASTICINE_EXAMPLES_PER_OBJECT = 100

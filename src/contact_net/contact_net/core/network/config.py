@@ -280,7 +280,7 @@ def load_config(name_or_path: str | Path) -> ExperimentConfig:
 def save_config(config: ExperimentConfig, path: str | Path) -> None:
     import yaml
 
-    header = (f"# contact_net experiment config '{config.net.name}' (contact_net.core.config); lengths in\n"
+    header = (f"# contact_net experiment config '{config.net.name}' (contact_net.core.network.config); lengths in\n"
               "# normalised object units (the cloud inside [-1, 1]^3). Written by save_config.\n")
     class _Dumper(yaml.SafeDumper):  # mappings in block style, lists of numbers in flow style
         pass

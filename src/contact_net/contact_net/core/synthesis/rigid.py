@@ -22,7 +22,7 @@ For one object (a recipe at a scale) and one hand, :func:`generate` repeats:
    :func:`~contact_net.core.example.rigid_motion` for a maximum displacement of U(0.1, 0.3) × the object size;
 6. the **region mask**: all ones with probability 0.5, else the K-means regions containing the contacts and
    their neighbours (decided here, built in :func:`derive`);
-7. **validation** in pybullet (:mod:`contact_net.core.validate`); disagreeing examples are dropped.
+7. **validation** in pybullet (:mod:`contact_net.core.synthesis.validate`); disagreeing examples are dropped.
 
 Penetration checks: the hand's links are represented by surface points (~8 mm apart, on the visual
 meshes), tested against the object's exact signed distance (Open3D ray-casting scene, ~5 µs per point) after a
@@ -53,9 +53,9 @@ from scipy.spatial.transform import Rotation
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
 from contact_net.core.hands import load_hand, require_trainable, solve_finger_ik
-from contact_net.core.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
 from contact_net.core.record import GenResult, Record
-from contact_net.core.validate import RigidValidator
+from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
+from contact_net.core.synthesis.validate import RigidValidator
 
 DERIVE_VERSION = "rigid-1"  # bump when generate() or derive() change what a record means
 
@@ -395,7 +395,7 @@ def generate(task: dict[str, Any]) -> GenResult:
     one object model and one cloud). Deterministic: the same task gives identical records. A task stops early
     (``stats["gave_up"] = 1``) when ``give_up_after`` attempts kept nothing (an object the hand cannot grasp).
 
-    Raises for evaluation objects (:class:`~contact_net.core.objects.ReservedObjectError`) and
+    Raises for evaluation objects (:class:`~contact_net.core.synthesis.objects.ReservedObjectError`) and
     evaluation-only hands (:class:`~contact_net.core.hands.HandNotTrainable`); an object whose mesh or cloud
     cannot be made is reported as ``stats["object_rejected"] = 1``, no records.
     """

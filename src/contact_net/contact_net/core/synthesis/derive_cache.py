@@ -19,7 +19,9 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.dataset_format import (
+from contact_net.core.example import Example
+from contact_net.core.record import Record
+from contact_net.core.synthesis.dataset_format import (
     FORMAT,
     FORMAT_VERSION,
     FormatError,
@@ -30,9 +32,7 @@ from contact_net.core.dataset_format import (
     pack,
     safetensors_bytes,
 )
-from contact_net.core.example import Example
-from contact_net.core.generators import derive_record, derive_version
-from contact_net.core.record import Record
+from contact_net.core.synthesis.generators import derive_record, derive_version
 
 _EXAMPLE_STRINGS = ("object_type", "hand", "source")
 

@@ -12,15 +12,24 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 
-from contact_net.core.deformable.common import dequantise_positions, node_arrays, record_meta, rounded, seed_of, unit
-from contact_net.core.deformable.derivation import (
+from contact_net.core.example import N_POINTS, Example, physics_vector
+from contact_net.core.record import Record
+from contact_net.core.synthesis.deformable.common import (
+    dequantise_positions,
+    node_arrays,
+    record_meta,
+    rounded,
+    seed_of,
+    unit,
+)
+from contact_net.core.synthesis.deformable.derivation import (
     SurfaceSample,
     build_example,
     check_nodes,
     sample_surface,
     vertex_normals,
 )
-from contact_net.core.deformable.simulation import (
+from contact_net.core.synthesis.deformable.simulation import (
     TIMESTEP_S,
     Rejected,
     World,
@@ -32,8 +41,6 @@ from contact_net.core.deformable.simulation import (
     quiet_stdout,
     yaw_quaternion,
 )
-from contact_net.core.example import N_POINTS, Example, physics_vector
-from contact_net.core.record import Record
 
 MAX_CLOTH_VERTICES = 3500
 

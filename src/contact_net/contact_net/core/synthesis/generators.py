@@ -2,16 +2,16 @@
 
 Every generator module has ``generate(task) -> GenResult`` and ``derive(record) -> Example`` and a
 ``DERIVE_VERSION`` (``GENERATOR_VERSION`` for the rigid one) that changes when what a record means changes:
-:mod:`contact_net.core.rigid` for ``"rigid"``, :mod:`contact_net.core.deformable` for its ``KINDS``.
+:mod:`contact_net.core.synthesis.rigid` for ``"rigid"``, :mod:`contact_net.core.synthesis.deformable` for its ``KINDS``.
 """
 
 from __future__ import annotations
 
 from types import ModuleType
 
-from contact_net.core import deformable, rigid
 from contact_net.core.example import Example
 from contact_net.core.record import Record
+from contact_net.core.synthesis import deformable, rigid
 
 
 def generator_module(kind: str) -> ModuleType:

@@ -1,12 +1,12 @@
 """Checkpoints as safetensors files with their configuration embedded.
 
 Every checkpoint holds the network's ``state_dict`` (tensors ``model.<name>``, Γ and batch-norm statistics
-included) and, in its string metadata, the :class:`~contact_net.core.config.NetConfig` as JSON, so a file alone
+included) and, in its string metadata, the :class:`~contact_net.core.network.config.NetConfig` as JSON, so a file alone
 rebuilds its network. Two kinds:
 
 - ``inference``: weights only, optionally stored as float16 (half the size; loaded back as float32);
 - ``resumable``: also Adam's moments (``optim.<i>.<name>``, optionally bfloat16 to halve them), the optimiser's
-  param groups, the :class:`~contact_net.core.config.TrainConfig`, the step, and the trainer's own state (the
+  param groups, the :class:`~contact_net.core.network.config.TrainConfig`, the step, and the trainer's own state (the
   position in the data stream). Training draws every random number of step ``s`` from generators seeded by
   ``(seed, s)``, so no RNG state needs saving for a resumed run to continue exactly as an uninterrupted one.
 
@@ -23,7 +23,7 @@ from typing import Any
 
 import torch
 
-from contact_net.core.config import NetConfig, TrainConfig
+from contact_net.core.network.config import NetConfig, TrainConfig
 
 FORMAT = "contact_net.checkpoint/1"
 _DTYPES = {"float32": torch.float32, "float16": torch.float16, "bfloat16": torch.bfloat16}
@@ -44,8 +44,8 @@ class Checkpoint:
     metadata: dict[str, str] = field(default_factory=dict)
 
     def build_model(self, device: str | torch.device = "cpu"):
-        """A :class:`~contact_net.core.model.ContactNet` with these weights (in eval mode)."""
-        from contact_net.core.model import ContactNet
+        """A :class:`~contact_net.core.network.model.ContactNet` with these weights (in eval mode)."""
+        from contact_net.core.network.model import ContactNet
 
         model = ContactNet(self.net_config)
         model.load_state_dict(self.model_state, strict=True)
