@@ -22,7 +22,7 @@ For one object (a recipe at a scale) and one hand, :func:`generate` repeats:
    :func:`~contact_net.core.example.rigid_motion` for a maximum displacement of U(0.1, 0.3) × the object size;
 6. the **region mask**: all ones with probability 0.5, else the K-means regions containing the contacts and
    their neighbours (decided here, built in :func:`derive`);
-7. **validation** in pybullet (:mod:`contact_net.core.validate`); disagreeing examples are dropped.
+7. **validation** in pybullet (:mod:`contact_net.core.synthesis.validate`); disagreeing examples are dropped.
 
 Penetration checks: the hand's links are represented by surface points (~8 mm apart, on the visual
 meshes), tested against the object's exact signed distance (Open3D ray-casting scene, ~5 µs per point) after a
@@ -52,7 +52,10 @@ from scipy.spatial.transform import Rotation
 
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
+from contact_net.core.hands import load_hand, require_trainable, solve_finger_ik
 from contact_net.core.record import GenResult, Record
+from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
+from contact_net.core.synthesis.validate import RigidValidator
 
 DERIVE_VERSION = "rigid-1"  # bump when generate() or derive() change what a record means
 
@@ -131,8 +134,6 @@ def object_model(recipe: dict[str, Any], scale: float, cloud_seed: int) -> Objec
 @functools.lru_cache(maxsize=16)
 def _object_model(recipe_json: str, scale: float, cloud_seed: int) -> ObjectModel:
     from threadpoolctl import threadpool_limits
-
-    from contact_net.core.objects import build_mesh
 
     recipe = json.loads(recipe_json)
     with threadpool_limits(1):  # a worker is one core; OpenBLAS threads only contend here
@@ -242,8 +243,6 @@ def _align(a: np.ndarray, b: np.ndarray) -> Rotation:
 def _finger_contact(obj: ObjectModel, hand, finger, rot: np.ndarray, t: np.ndarray, targets_root: np.ndarray,
                     rng: np.random.Generator, cfg: RigidConfig, ik_tol: float,
                     preferred: int | None = None) -> _FingerContact | None:
-    from contact_net.core.hands import solve_finger_ik
-
     centre, radius = finger.workspace_center, finger.workspace_radius + cfg.reach_tol_m
     near = np.flatnonzero(np.sum((targets_root - centre) ** 2, axis=1) < radius**2)
     near = rng.permutation(near)
@@ -396,15 +395,11 @@ def generate(task: dict[str, Any]) -> GenResult:
     one object model and one cloud). Deterministic: the same task gives identical records. A task stops early
     (``stats["gave_up"] = 1``) when ``give_up_after`` attempts kept nothing (an object the hand cannot grasp).
 
-    Raises for evaluation objects (:class:`~contact_net.core.objects.ReservedObjectError`) and
+    Raises for evaluation objects (:class:`~contact_net.core.synthesis.objects.ReservedObjectError`) and
     evaluation-only hands (:class:`~contact_net.core.hands.HandNotTrainable`); an object whose mesh or cloud
     cannot be made is reported as ``stats["object_rejected"] = 1``, no records.
     """
     from threadpoolctl import threadpool_limits
-
-    from contact_net.core.hands import load_hand, require_trainable
-    from contact_net.core.objects import ObjectRejected, assert_not_reserved, recipe_key
-    from contact_net.core.validate import RigidValidator
 
     _check_task(task)
     recipe, scale, seed, count = task["recipe"], float(task["scale"]), int(task["seed"]), int(task["count"])
