@@ -18,9 +18,13 @@ import os
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Mapping, Sequence
+from contextlib import nullcontext
 from dataclasses import dataclass
 from typing import Any
+
+from contact_common.errors import ContactError, fill_error, fill_ok
 
 # Exit codes of a node process.
 EXIT_OK = 0
@@ -81,6 +85,18 @@ class NodeInterface:
                 return p
         raise KeyError(name)
 
+    def subscription(self, name: str) -> Endpoint:
+        """The declared subscription called ``name`` (a ``KeyError`` naming the declared ones if none)."""
+        return _by_name(self.subscriptions, name, "subscription", self.executable)
+
+    def publication(self, name: str) -> Endpoint:
+        """The declared publication called ``name``."""
+        return _by_name(self.publications, name, "publication", self.executable)
+
+    def service(self, name: str) -> Endpoint:
+        """The declared service called ``name``."""
+        return _by_name(self.services, name, "service", self.executable)
+
     def usage(self) -> str:
         """Help text: what ``<executable> --help`` prints."""
         lines = [
@@ -116,6 +132,18 @@ class NodeInterface:
         return "\n".join(lines)
 
 
+def _by_name(endpoints: Sequence[Endpoint], name: str, kind: str, executable: str) -> Endpoint:
+    for e in endpoints:
+        if e.name == name:
+            return e
+    declared = ", ".join(e.name for e in endpoints) or "none"
+    raise KeyError(f"{executable} declares no {kind} {name!r} (declared: {declared})")
+
+
+# The helpers below take an rclpy node; rclpy itself is imported inside them, because run_node must install
+# its signal handlers before rclpy loads, and contact_launch / --help use this module without it.
+
+
 def declare_parameters(node, interface: NodeInterface) -> None:
     """Declare every parameter of ``interface`` on ``node`` with its description."""
     from rcl_interfaces.msg import ParameterDescriptor
@@ -126,6 +154,71 @@ def declare_parameters(node, interface: NodeInterface) -> None:
             p.default,
             ParameterDescriptor(description=p.description, read_only=p.read_only),
         )
+
+
+def read_parameters(node, interface: NodeInterface) -> dict[str, Any]:
+    """The current value of every parameter of ``interface`` on ``node``, by name."""
+    return {p.name: node.get_parameter(p.name).value for p in interface.parameters}
+
+
+def declared_publisher(node, interface: NodeInterface, name: str, msg_type: Any):
+    """A publisher on the declared publication ``name``, with the QoS its table states."""
+    from contact_common.qos import profile
+
+    endpoint = interface.publication(name)
+    return node.create_publisher(msg_type, endpoint.name, profile(endpoint.qos))
+
+
+def declared_subscription(node, interface: NodeInterface, name: str, msg_type: Any, callback: Callable[[Any], None]):
+    """A subscription to the declared topic ``name``, with the QoS its table states."""
+    from contact_common.qos import profile
+
+    endpoint = interface.subscription(name)
+    return node.create_subscription(msg_type, endpoint.name, callback, profile(endpoint.qos))
+
+
+def guarded_service(
+    handler: Callable[[Any, Any], str | None],
+    logger: Any,
+    *,
+    label: str | Callable[[], str],
+    lock: Any = None,
+    log_refusals: bool = False,
+    elapsed_field: str | None = None,
+) -> Callable[[Any, Any], Any]:
+    """A service callback that answers every failure in the response's error fields; the node keeps serving.
+
+    ``handler(request, response)`` fills the response and returns its success message (``None``: the
+    message the handler left in the response, empty by default).  A :class:`ContactError` is answered with its
+    code and message (logged as a warning if ``log_refusals``); any other exception as ``INTERNAL_ERROR`` with
+    its type and text, logged as an error.  ``lock`` is held while the handler runs.  ``elapsed_field`` names a
+    response field that a failure sets to the seconds since the request arrived (a handler that succeeds sets
+    it itself).  ``label`` (or what it returns) starts each log line.
+    """
+
+    def serve(request: Any, response: Any) -> Any:
+        t0 = time.perf_counter()
+        try:
+            with lock if lock is not None else nullcontext():
+                message = handler(request, response)
+        except ContactError as exc:
+            if log_refusals:
+                logger.warning(f"{_text(label)} refused: {exc}")
+            error: BaseException = exc
+        except Exception as exc:  # noqa: BLE001 - answered as INTERNAL_ERROR, never fatal
+            logger.error(f"{_text(label)} failed: {type(exc).__name__}: {exc}")
+            error = exc
+        else:
+            return fill_ok(response, response.message if message is None else message)
+        if elapsed_field is not None:
+            setattr(response, elapsed_field, time.perf_counter() - t0)
+        return fill_error(response, error)
+
+    return serve
+
+
+def _text(label: str | Callable[[], str]) -> str:
+    return label() if callable(label) else label
 
 
 def split_ros_args(argv: Sequence[str]) -> tuple[list[str], list[str]]:
