@@ -11,30 +11,27 @@ as a PointCloud2 with ``contact, fx, fy, fz`` fields for viewing.
 
 from __future__ import annotations
 
-import math
 import os
 import threading
 import time
 
-import numpy as np
 from rclpy.node import Node
 from sensor_msgs.msg import PointCloud2
 
-from contact_common.conversions import (
-    array_to_point_msgs,
-    array_to_vector3_msgs,
-    array_to_wrench,
-    cloud_xyz_normals,
-    from_sequence,
-    points_to_cloud,
-    pose_to_matrix,
-    to_sequence,
+from contact_common.errors import ContactError
+from contact_common.node import (
+    Endpoint,
+    NodeInterface,
+    NodeStartError,
+    Param,
+    declare_parameters,
+    declared_publisher,
+    guarded_service,
+    main_for,
+    read_parameters,
 )
-from contact_common.errors import ContactError, fill_error, fill_ok
-from contact_common.node import Endpoint, NodeInterface, NodeStartError, Param, declare_parameters, main_for
-from contact_common.qos import LATCHED
-from contact_interfaces.msg import ContactHeatmap
 from contact_interfaces.srv import PredictContacts
+from contact_net.messages import heatmap_cloud, heatmap_message, prediction_summary, query_from_request
 
 # Before torch loads its OpenMP runtime: waiting threads sleep instead of spinning, so a busy core elsewhere does
 # not stall every parallel region for a scheduler slice (bench/contact_net.py; an explicit setting wins).
@@ -71,66 +68,6 @@ INTERFACE = NodeInterface(
     ),
 )
 
-_PHYSICS_FIELDS = ("friction", "youngs_modulus", "poisson_ratio", "stretch_stiffness", "bend_stiffness")
-
-
-def physics_from_request(request) -> np.ndarray:
-    """The request's properties → the (6,) physics vector; NaN or 0 (the unset default) = absent."""
-    from contact_net.core.example import physics_vector
-
-    values = {}
-    for name in _PHYSICS_FIELDS:
-        v = float(getattr(request, name))
-        if math.isfinite(v) and v != 0.0:
-            values[name] = v
-        elif math.isinf(v):
-            raise ContactError("INVALID_INPUT", f"{name} is infinite")
-    return physics_vector(**values)
-
-
-def query_from_request(request):
-    """Request message → :class:`~contact_net.core.predictor.ContactQuery` (metres, the request's frame)."""
-    from contact_net.core.predictor import ContactQuery
-
-    frame = request.header.frame_id
-    cloud_frame = request.object_cloud.header.frame_id
-    if frame and cloud_frame and cloud_frame != frame:
-        raise ContactError("UNKNOWN_FRAME", f"object_cloud is in {cloud_frame!r} but the request is in {frame!r}; "
-                           "transform it first")
-    try:
-        points, normals = cloud_xyz_normals(request.object_cloud, remove_nans=False)  # the core decides on NaN
-    except ValueError as exc:
-        raise ContactError("INVALID_INPUT", f"object_cloud cannot be read: {exc}") from None
-    motion = from_sequence(request.point_motion, np.float64)
-    pose_delta = None
-    if motion.size == 0:
-        motion = None
-        try:
-            pose_delta = pose_to_matrix(request.target_pose_delta)
-        except ValueError as exc:
-            raise ContactError("INVALID_INPUT", f"target_pose_delta: {exc}") from None
-    return ContactQuery(
-        points=points, normals=normals, hand=request.hand, motion=motion, target_pose_delta=pose_delta,
-        region_mask=from_sequence(request.region_mask, np.uint8),
-        object_type=request.object_type or "rigid", physics=physics_from_request(request),
-    )
-
-
-def heatmap_message(proposal, prediction, header) -> ContactHeatmap:
-    msg = ContactHeatmap()
-    msg.header = header
-    msg.contact = to_sequence(proposal.contact, "float32")
-    msg.force = to_sequence(proposal.force, "float32")
-    msg.contact_indices = to_sequence(proposal.contact_indices, "int32")
-    msg.contact_points = array_to_point_msgs(proposal.contact_points)
-    msg.contact_forces = array_to_vector3_msgs(proposal.contact_forces)
-    if prediction.target_wrench is not None:
-        msg.target_wrench = array_to_wrench(prediction.target_wrench)
-    msg.wrench_residual = float(proposal.wrench_residual)
-    msg.object_scale = float(prediction.object_scale)
-    msg.score = float(proposal.score)
-    return msg
-
 
 class HeatmapNode(Node):
     INTERFACE = INTERFACE
@@ -138,14 +75,15 @@ class HeatmapNode(Node):
     def __init__(self) -> None:
         super().__init__(INTERFACE.node_name)
         declare_parameters(self, INTERFACE)
-        p = {param.name: self.get_parameter(param.name).value for param in INTERFACE.parameters}
         self.predictor = None
         self._unavailable = ""
-        self._load(p)
-        self._lock = threading.Lock()  # one request at a time: torch and the compiled programs are shared
-        self._best_pub = self.create_publisher(PointCloud2, INTERFACE.publications[0].name, LATCHED)
-        self.create_service(PredictContacts, INTERFACE.services[0].name, self._on_request)
+        self._load(read_parameters(self, INTERFACE))
         self.requests = 0
+        self._best_pub = declared_publisher(self, INTERFACE, "~/best_heatmap", PointCloud2)
+        # One request at a time: torch and the compiled programs are shared.
+        serve = guarded_service(self._predict, self.get_logger(), label=lambda: f"request {self.requests}",
+                                lock=threading.Lock(), log_refusals=True, elapsed_field="inference_time")
+        self.create_service(PredictContacts, INTERFACE.service("predict_contacts").name, serve)
 
     def _load(self, p: dict) -> None:
         import torch
@@ -174,40 +112,25 @@ class HeatmapNode(Node):
             cfg = self.predictor.cfg
             self.get_logger().info(f"loaded {cfg.name} network from {self.predictor.checkpoint_path}")
 
-    def _on_request(self, request, response):
+    def _predict(self, request, response) -> str:
         self.requests += 1
         t0 = time.perf_counter()
-        with self._lock:
-            try:
-                if self.predictor is None:
-                    raise ContactError("CHECKPOINT_UNAVAILABLE", self._unavailable)
-                num_samples = int(request.num_samples) or int(self.get_parameter("num_samples").value)
-                max_contacts = int(request.max_contacts) or int(self.get_parameter("max_contacts").value)
-                seed = int(request.seed) if request.seed >= 0 else int(self.get_parameter("seed").value)
-                query = query_from_request(request)
-                prediction = self.predictor.predict(query, num_samples=num_samples, max_contacts=max_contacts,
-                                                    seed=seed)
-            except ContactError as exc:
-                self.get_logger().warning(f"request {self.requests} refused: {exc}")
-                response.inference_time = time.perf_counter() - t0
-                return fill_error(response, exc)
-            except Exception as exc:  # noqa: BLE001 - answered as INTERNAL_ERROR; the node keeps serving
-                self.get_logger().error(f"request {self.requests} failed: {type(exc).__name__}: {exc}")
-                response.inference_time = time.perf_counter() - t0
-                return fill_error(response, exc)
+        if self.predictor is None:
+            raise ContactError("CHECKPOINT_UNAVAILABLE", self._unavailable)
+        query = query_from_request(request)
+        prediction = self.predictor.predict(
+            query,
+            num_samples=int(request.num_samples) or int(self.get_parameter("num_samples").value),
+            max_contacts=int(request.max_contacts) or int(self.get_parameter("max_contacts").value),
+            seed=int(request.seed) if request.seed >= 0 else int(self.get_parameter("seed").value),
+        )
         response.heatmaps = [heatmap_message(p, prediction, request.header) for p in prediction.proposals]
-        best = prediction.best
         if self.get_parameter("publish_best").value:
-            force = best.force.astype(np.float32)
-            self._best_pub.publish(points_to_cloud(query.points, request.header.frame_id, request.header.stamp,
-                                                   contact=best.contact, fx=force[:, 0], fy=force[:, 1],
-                                                   fz=force[:, 2]))
+            self._best_pub.publish(heatmap_cloud(query.points, prediction.best, request.header))
         response.inference_time = time.perf_counter() - t0
-        residual = "" if math.isnan(best.wrench_residual) else f", wrench residual {best.wrench_residual:.3g}"
-        message = (f"{len(prediction.proposals)} proposals, best with {len(best.contact_indices)} contacts"
-                   f"{residual} ({1e3 * prediction.inference_time_s:.0f} ms)")
+        message = prediction_summary(prediction)
         self.get_logger().info(f"request {self.requests}: {message}")
-        return fill_ok(response, message)
+        return message
 
 
 main = main_for(HeatmapNode)

@@ -10,21 +10,24 @@ as ``nav_msgs/Path`` for viewing.
 from __future__ import annotations
 
 import threading
-import time
 
-import numpy as np
-from geometry_msgs.msg import PoseStamped
 from nav_msgs.msg import Path
 from rclpy.node import Node
 
-from contact_common.conversions import array_to_pose_array, cloud_to_points, pose_array_to_array, to_stamp
-from contact_common.errors import ContactError, fill_error, fill_ok
-from contact_common.node import Endpoint, NodeInterface, NodeStartError, Param, declare_parameters, main_for
-from contact_common.qos import LATCHED
+from contact_common.node import (
+    Endpoint,
+    NodeInterface,
+    NodeStartError,
+    Param,
+    declare_parameters,
+    declared_publisher,
+    guarded_service,
+    main_for,
+    read_parameters,
+)
 from contact_interfaces.srv import PlanObjectTrajectory
-from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
-from contact_planner.core.timing import MotionLimits
-from contact_planner.core.validation import PlanningProblem
+from contact_planner.core.pipeline import ObjectTrajectoryPlanner
+from contact_planner.messages import config_from_parameters, fill_response, path_message, problem_from_request
 
 INTERFACE = NodeInterface(
     package="contact_planner",
@@ -63,111 +66,31 @@ INTERFACE = NodeInterface(
 )
 
 
-def config_from_parameters(p: dict) -> PlannerConfig:
-    """The node's parameters → :class:`PlannerConfig` (raises ``ValueError`` for unusable values)."""
-    limits = MotionLimits(
-        max_linear_velocity=float(p["max_linear_velocity"]),
-        max_angular_velocity=float(p["max_angular_velocity"]),
-        max_linear_acceleration=float(p["max_linear_acceleration"]),
-        max_angular_acceleration=float(p["max_angular_acceleration"]),
-    )
-    return PlannerConfig(
-        margin_m=float(p["margin_m"]),
-        default_planning_time_s=float(p["default_planning_time_s"]),
-        seed=int(p["seed"]),
-        collision_backend=str(p["collision_backend"]),
-        n_spheres=int(p["n_spheres"]),
-        motion_resolution_fraction=float(p["motion_resolution_fraction"]),
-        max_scene_points=int(p["max_scene_points"]),
-        allow_empty_scene=bool(p["allow_empty_scene"]),
-        repair_max_translation_m=float(p["repair_max_translation_m"]),
-        repair_max_rotation_rad=float(p["repair_max_rotation_rad"]),
-        simplify=bool(p["simplify"]),
-        search_checker=str(p["search_checker"]),
-        geodesic_first=bool(p["geodesic_first"]),
-        rrt_range_m=float(p["rrt_range_m"]),
-        limits=limits,
-    )
-
-
-def problem_from_request(request) -> PlanningProblem:
-    """Request message → :class:`PlanningProblem`; frames must agree (no TF here), clouds must parse."""
-    frame = request.header.frame_id
-    for name, header in (("obstacle_cloud", request.obstacle_cloud.header), ("waypoints", request.waypoints.header)):
-        if frame and header.frame_id and header.frame_id != frame:
-            raise ContactError("UNKNOWN_FRAME", f"{name} is in {header.frame_id!r} but the request plans in "
-                               f"{frame!r}; transform it first")
-    clouds = []
-    for name, cloud in (("object_cloud", request.object_cloud), ("obstacle_cloud", request.obstacle_cloud)):
-        try:
-            clouds.append(cloud_to_points(cloud, remove_nans=False))  # the core decides what NaN means
-        except ValueError as exc:
-            raise ContactError("INVALID_INPUT", f"{name} cannot be read: {exc}") from None
-    object_points, scene_points = clouds
-    s = request.start_pose
-    start = np.array([s.position.x, s.position.y, s.position.z,
-                      s.orientation.x, s.orientation.y, s.orientation.z, s.orientation.w])
-    lo, hi = request.workspace_min, request.workspace_max
-    return PlanningProblem(
-        object_points=np.asarray(object_points, dtype=np.float64).reshape(-1, 3),
-        start=start,
-        waypoints=pose_array_to_array(request.waypoints),
-        scene_points=np.asarray(scene_points, dtype=np.float64).reshape(-1, 3),
-        bounds_lo=np.array([lo.x, lo.y, lo.z]),
-        bounds_hi=np.array([hi.x, hi.y, hi.z]),
-        planning_time_s=float(request.planning_time),
-        max_translation_step_m=float(request.max_translation_step),
-        max_rotation_step_rad=float(request.max_rotation_step),
-    )
-
-
 class ObjectPlannerNode(Node):
     INTERFACE = INTERFACE
 
     def __init__(self) -> None:
         super().__init__(INTERFACE.node_name)
         declare_parameters(self, INTERFACE)
-        p = {param.name: self.get_parameter(param.name).value for param in INTERFACE.parameters}
         try:
-            self.planner = ObjectTrajectoryPlanner(config_from_parameters(p))
+            self.planner = ObjectTrajectoryPlanner(config_from_parameters(read_parameters(self, INTERFACE)))
         except ValueError as exc:
             raise NodeStartError(str(exc)) from None
-        self._lock = threading.Lock()  # one request at a time: the planner keeps per-request state
-        self._path_pub = self.create_publisher(Path, INTERFACE.publications[0].name, LATCHED)
-        self.create_service(PlanObjectTrajectory, INTERFACE.services[0].name, self._on_request)
         self.requests = 0
+        self._path_pub = declared_publisher(self, INTERFACE, "~/trajectory", Path)
+        # One request at a time: the planner keeps per-request state.
+        serve = guarded_service(self._plan, self.get_logger(), label=lambda: f"request {self.requests}",
+                                lock=threading.Lock(), log_refusals=True, elapsed_field="planning_time")
+        self.create_service(PlanObjectTrajectory, INTERFACE.service("plan_object_trajectory").name, serve)
 
-    def _on_request(self, request, response):
+    def _plan(self, request, response) -> str:
         self.requests += 1
-        t0 = time.perf_counter()
-        with self._lock:
-            try:
-                result = self.planner.plan(problem_from_request(request))
-            except ContactError as exc:
-                self.get_logger().warning(f"request {self.requests} refused: {exc}")
-                response.planning_time = time.perf_counter() - t0
-                return fill_error(response, exc)
-            except Exception as exc:  # noqa: BLE001 - answered as INTERNAL_ERROR; the node keeps serving
-                self.get_logger().error(f"request {self.requests} failed: {type(exc).__name__}: {exc}")
-                response.planning_time = time.perf_counter() - t0
-                return fill_error(response, exc)
+        result = self.planner.plan(problem_from_request(request))
         frame, stamp = request.header.frame_id, request.header.stamp
-        response.trajectory = array_to_pose_array(result.poses, frame, stamp)
-        response.time_from_start = result.times.tolist()
-        response.waypoint_indices = [int(i) for i in result.waypoint_indices]
-        response.reached_waypoints = array_to_pose_array(result.reached, frame, stamp)
-        response.waypoint_repaired = [bool(b) for b in result.repaired]
-        response.planning_time = float(result.planning_time_s)
-        self._publish_path(response.trajectory, frame, stamp)
+        fill_response(response, result, frame, stamp)
+        self._path_pub.publish(path_message(response.trajectory, frame, stamp))
         self.get_logger().info(f"request {self.requests}: {result.message}")
-        return fill_ok(response, result.message)
-
-    def _publish_path(self, poses, frame: str, stamp) -> None:
-        path = Path()
-        path.header.frame_id = frame
-        path.header.stamp = to_stamp(stamp)
-        path.poses = [PoseStamped(header=path.header, pose=p) for p in poses.poses]
-        self._path_pub.publish(path)
+        return result.message
 
 
 main = main_for(ObjectPlannerNode)
