@@ -21,7 +21,6 @@ setup(
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
-            "fake_driver_node = hand_controller.nodes.fake_driver:main",
             "driver_node = hand_controller.nodes.driver:main",
         ],
     },

@@ -1,7 +1,7 @@
-"""DriverInterface across processes: fake_driver_node (a mock robot) driven like a ros2_control JTC.
+"""DriverInterface across processes: driver_node backend:=fake (a mock robot) driven like a ros2_control JTC.
 
-Each test starts its own fake_driver_node in its own namespace (so a stopped node from an earlier test
-can never answer) on the session's isolated domain, with a two-group URDF, and waits for matching —
+Each test starts its own driver_node in its own namespace (so a stopped node from an earlier test
+can never answer) on the session's isolated domain, with a two-group robot, and waits for matching —
 never for fixed times.
 """
 
@@ -17,10 +17,12 @@ import pytest
 
 pytestmark = pytest.mark.dds
 
-URDF = Path(__file__).parent / "fixtures" / "two_group_robot.urdf"
+FIXTURES = Path(__file__).parent / "fixtures"
+ROBOT = FIXTURES / "two_group_robot.yaml"  # two_group_robot.urdf: arm_controller (ARM), hand_controller (HAND)
 ARM = ["arm_joint1", "arm_joint2", "arm_slide"]
 HAND = ["finger_a", "finger_b"]
-GROUPS = "{arm_controller: [arm_joint1, arm_joint2, arm_slide], hand_controller: [finger_a, finger_b]}"
+# The settings fake_driver_node had before it became driver_node's fake backend.
+MOCK = {"backend": "fake", "goal_position_tolerance": 0.01, "stopped_velocity_tolerance": 0.01}
 TIMEOUT = 15.0
 
 
@@ -58,15 +60,15 @@ def goal(names, points, path_tolerance=(), goal_tolerance=(), goal_time_s: float
 
 
 class Driver:
-    """A fake_driver_node in namespace ``ns`` plus the clients of its interface on the harness node."""
+    """A driver_node backend:=fake in namespace ``ns`` plus the clients of its interface on the harness node."""
 
     def __init__(self, ros, launch, ns: str, **params):
         from control_msgs.action import FollowJointTrajectory
         from sensor_msgs.msg import JointState
 
         self.ros, self.ns = ros, ns
-        all_params = {"urdf_path": str(URDF), "groups": GROUPS, "watchdog_timeout_s": 0.3, **params}
-        self.proc = launch("fake_driver_node", params=all_params, remap={"__ns": ns})
+        all_params = {**MOCK, "robot": str(ROBOT), "watchdog_timeout_s": 0.3, **params}
+        self.proc = launch("driver_node", params=all_params, remap={"__ns": ns})
         self.states = ros.subscribe(JointState, f"{ns}/joint_states", qos=50)
         self.clients = {
             c: ros.action_client(FollowJointTrajectory, f"{ns}/{c}/follow_joint_trajectory")
@@ -101,7 +103,7 @@ class Driver:
     def call(self, service: str):
         from std_srvs.srv import Trigger
 
-        return self.ros.call(Trigger, f"{self.ns}/fake_driver/{service}", Trigger.Request())
+        return self.ros.call(Trigger, f"{self.ns}/driver/{service}", Trigger.Request())
 
 
 @pytest.fixture
@@ -202,7 +204,7 @@ def test_path_tolerance_violation_aborts_and_holds(driver):
 def test_estop_refuses_goals_until_enabled(driver):
     from std_msgs.msg import Bool
 
-    estopped = driver.ros.subscribe(Bool, f"{driver.ns}/fake_driver/estopped", qos=_latched())
+    estopped = driver.ros.subscribe(Bool, f"{driver.ns}/driver/estopped", qos=_latched())
     assert estopped.wait_for(1)[-1].data is False
     # e-stop during execution aborts the running goal
     long_goal = goal(ARM, [point([1.0, 0, 0], 3.0)])
@@ -267,7 +269,10 @@ def _latched():
     return LATCHED
 
 
-def test_node_rejects_groups_naming_unknown_joints(launch):
-    proc = launch("fake_driver_node", params={"urdf_path": str(URDF), "groups": "{arm_controller: [nope]}"})
+def test_node_rejects_groups_naming_unknown_joints(launch, tmp_path):
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(ROBOT.read_text().replace("[finger_a, finger_b]", "[finger_a, finger_b, nope]")
+                     .replace("two_group_robot.urdf", str(FIXTURES / "two_group_robot.urdf")))
+    proc = launch("driver_node", params={**MOCK, "robot": str(robot)})
     assert proc.wait(30) == 2
     assert "nope" in proc.output() and "Traceback" not in proc.output()

@@ -19,7 +19,9 @@ from contact_common.conversions import (
     intrinsics_to_camera_info,
     matrix_to_pose,
     matrix_to_transform,
+    point_msgs_to_array,
     to_stamp,
+    vector3_msgs_to_array,
 )
 from contact_interfaces.msg import ObjectState, SegmentationEntry, SegmentationTable
 from sim_bridge.core.camera import depth_to_millimetres
@@ -112,9 +114,9 @@ def object_state(state: CellObjectState) -> ObjectState:
     return msg
 
 
-def vectors_to_array(vectors: Any) -> np.ndarray:
-    """``geometry_msgs/Point[]`` or ``Vector3[]`` → (N, 3) float64 (empty: shape (0,))."""
-    return np.array([[v.x, v.y, v.z] for v in vectors])
+def push_inputs(request: Any) -> tuple[np.ndarray, np.ndarray]:
+    """An ``ApplyContactForces`` request's points and forces as (N, 3) arrays (world frame)."""
+    return point_msgs_to_array(request.points), vector3_msgs_to_array(request.forces)
 
 
 def fill_push_response(response: Any, push: PushResult) -> Any:

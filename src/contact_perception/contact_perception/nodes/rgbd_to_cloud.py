@@ -21,8 +21,16 @@ from contact_common.conversions import (
     pack_rgb,
     points_to_cloud,
 )
-from contact_common.node import Endpoint, NodeInterface, Param, declare_parameters, main_for
-from contact_common.qos import SENSOR_DATA
+from contact_common.node import (
+    Endpoint,
+    NodeInterface,
+    Param,
+    declare_parameters,
+    declared_publisher,
+    declared_subscription,
+    main_for,
+    read_parameters,
+)
 from contact_common.sync import ApproximateSync
 from contact_perception.core.projection import backproject, clip_depth
 
@@ -65,18 +73,19 @@ class RgbdToCloudNode(Node):
     def __init__(self) -> None:
         super().__init__(INTERFACE.node_name)
         declare_parameters(self, INTERFACE)
-        p = {param.name: self.get_parameter(param.name).value for param in INTERFACE.parameters}
+        p = read_parameters(self, INTERFACE)
         self._organized = bool(p["organized"])
         self._depth_range = (float(p["min_depth_m"]), float(p["max_depth_m"]))
         self.frames_published = 0
         self.frames_skipped = 0
 
         self._sync = ApproximateSync(3, self._on_frame, slop_s=float(p["slop_s"]), queue_size=int(p["queue_size"]))
-        color_topic, depth_topic, info_topic = (e.name for e in INTERFACE.subscriptions)
-        self.create_subscription(Image, color_topic, self._sync.input(0), SENSOR_DATA)
-        self.create_subscription(Image, depth_topic, self._sync.input(1), SENSOR_DATA)
-        self.create_subscription(CameraInfo, info_topic, self._sync.input(2), SENSOR_DATA)
-        self._pub = self.create_publisher(PointCloud2, INTERFACE.publications[0].name, SENSOR_DATA)
+        for index, (topic, kind) in enumerate(
+            (("camera/color/image_raw", Image), ("camera/aligned_depth_to_color/image_raw", Image),
+             ("camera/color/camera_info", CameraInfo))
+        ):
+            declared_subscription(self, INTERFACE, topic, kind, self._sync.input(index))
+        self._pub = declared_publisher(self, INTERFACE, "camera/depth/color/points", PointCloud2)
 
     def _skip(self, why: str) -> None:
         self.frames_skipped += 1

@@ -129,8 +129,8 @@ class SimNode(Node):
         self.cell.set_joint_positions(request.object, list(request.joint_names), list(request.positions))
 
     def _apply_contact_forces(self, request, response) -> None:
-        push = self.cell.push(request.object, messages.vectors_to_array(request.points),
-                              messages.vectors_to_array(request.forces), request.duration, request.disable_gravity)
+        points, forces = messages.push_inputs(request)
+        push = self.cell.push(request.object, points, forces, request.duration, request.disable_gravity)
         messages.fill_push_response(response, push)
 
     def _get_soft_body_nodes(self, request, response) -> None:
