@@ -3,7 +3,11 @@
 A node class states its interface as data — parameters with defaults and descriptions,
 topics, services and actions — in a :class:`NodeInterface`.  That table is used three
 times: the constructor declares the parameters from it, ``--help`` prints it without
-touching DDS, and the README's node table is checked against it by a test.
+touching DDS, and the README's node table is checked against it by a test.  A node shell
+reads its parameters with :func:`read_parameters`, makes its publishers and subscriptions by
+their declared names (:func:`declared_publisher`, :func:`declared_subscription`: the QoS is the
+table's), and wraps each service callback in :func:`guarded_service`, which answers every
+failure with the project's error code and message.
 
 :func:`run_node` owns the process life cycle that ENVIRONMENT.md found to work: one
 ``SingleThreadedExecutor`` spun in a background thread, SIGINT/SIGTERM turned into an

@@ -65,6 +65,23 @@ class PushResult:
     rotation: np.ndarray  # rotation vector [rad]
 
 
+def spawn_entry(name: str, model: str, scale: float, fixed: bool) -> dict[str, Any]:
+    """The scene entry of an object to spawn: a scene type (``model`` one of :func:`object_types`) or a URDF file."""
+    model = model.strip()
+    if not model:
+        raise ContactError("INVALID_INPUT", "model is empty: give a URDF path or one of " + ", ".join(object_types()))
+    if model in object_types():
+        entry: dict[str, Any] = {"name": name, "type": model}
+        if scale > 0:
+            raise ContactError("INVALID_INPUT", "scale applies to URDF models; size a scene type by its params")
+    else:
+        params = {"file": model, **({"scale": float(scale)} if scale > 0 else {})}
+        entry = {"name": name, "type": "urdf", "params": params}
+    if fixed:
+        entry["fixed"] = True
+    return entry
+
+
 class SimCell:
     def __init__(self, spec: WorldSpec, camera: CameraSettings) -> None:
         self.spec = spec
@@ -201,22 +218,8 @@ class SimCell:
             self.render.reset(spec)
         return list(new_world.scene.names)
 
-    def spawn(self, name: str, model: str, scale: float, fixed: bool, T_world_object: np.ndarray) -> int:
-        """Add a scene type (``model`` one of :func:`object_types`) or a URDF file; returns its body id."""
-        model = model.strip()
-        if not model:
-            raise ContactError(
-                "INVALID_INPUT", "model is empty: give a URDF path or one of " + ", ".join(object_types())
-            )
-        if model in object_types():
-            entry: dict[str, Any] = {"name": name, "type": model}
-            if scale > 0:
-                raise ContactError("INVALID_INPUT", "scale applies to URDF models; size a scene type by its params")
-        else:
-            params = {"file": model, **({"scale": float(scale)} if scale > 0 else {})}
-            entry = {"name": name, "type": "urdf", "params": params}
-        if fixed:
-            entry["fixed"] = True
+    def spawn(self, entry: dict[str, Any], T_world_object: np.ndarray) -> int:
+        """Add the object of a :func:`spawn_entry`; returns its body id."""
         return int(self.world.spawn(entry, T_world_object).root)
 
     def remove(self, name: str) -> None:

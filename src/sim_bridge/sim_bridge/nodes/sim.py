@@ -32,7 +32,7 @@ from contact_interfaces import srv
 from contact_interfaces.msg import SegmentationTable
 from hand_controller.driver_interface import DriverInterface, driver_config
 from sim_bridge import messages
-from sim_bridge.core.cell import SimCell
+from sim_bridge.core.cell import SimCell, spawn_entry
 from sim_bridge.nodes.sim_interface import CAMERA_TOPICS, INTERFACE
 
 
@@ -66,7 +66,7 @@ class SimNode(Node):
             (srv.ApplyContactForces, self._apply_contact_forces),
             (srv.GetSoftBodyNodes, self._get_soft_body_nodes),
         ):
-            name = handler.__name__.removeprefix("_")  # ~/reset_scene is served by _reset_scene, ...
+            name = handler.__name__.removeprefix("_")  # ~/reset_scene by _reset_scene, ..., under the world's lock
             serve = guarded_service(handler, self.get_logger(), label=name, lock=self.cell.lock)
             self.create_service(kind, INTERFACE.service(f"~/{name}").name, serve)
         world = self.cell.world
@@ -90,9 +90,8 @@ class SimNode(Node):
         seg = frame.segmentation if self.p["publish_segmentation"] else None
         msgs = messages.camera_messages(frame.rgb, self.cell.noisy_depth(frame.depth_m), seg, self.cell.intrinsics,
                                         self.p["depth_format"], to_stamp(round(time_s * 1e9)))
-        for role in ("info", "color", "depth", "segmentation"):
-            if role in msgs:
-                self._camera_pubs[role].publish(msgs[role])
+        for role, msg in msgs.items():  # info, colour, depth, segmentation
+            self._camera_pubs[role].publish(msg)
         self.frames_published += 1
 
     def _on_camera_error(self, exc: Exception) -> None:
@@ -104,15 +103,13 @@ class SimNode(Node):
                                                         world.T_world_base, self.cell.T_world_optical))
         self._table_pub.publish(messages.segmentation_table(self.cell.segmentation_table()))
 
-    # ------------------------------------------------------------------ services (under the world's lock)
-
     def _reset_scene(self, request, response) -> None:
         response.objects = self.cell.reset(request.scene, int(request.seed))
         self._publish_static()
 
     def _spawn_object(self, request, response) -> None:
-        response.body_id = self.cell.spawn(request.name, request.model, request.scale, request.fixed,
-                                           pose_to_matrix(request.pose))
+        entry = spawn_entry(request.name, request.model, request.scale, request.fixed)  # checked before the pose
+        response.body_id = self.cell.spawn(entry, pose_to_matrix(request.pose))
         self._publish_static()
 
     def _remove_object(self, request, response) -> None:
@@ -123,6 +120,7 @@ class SimNode(Node):
         response.objects = [messages.object_state(s) for s in self.cell.object_states(list(request.names))]
 
     def _set_object_pose(self, request, response) -> None:
+        self.cell.object(request.name)  # an unknown object is said before a bad pose
         self.cell.set_pose(request.name, pose_to_matrix(request.pose))
 
     def _set_joint_positions(self, request, response) -> None:
