@@ -229,11 +229,11 @@ def leap():
     from contact_common.testing import repo_root
     from hand_controller.drivers.dynamixel_hand import DynamixelHand, HandConfig
     from hand_controller.drivers.leap_backend import LeapHandBackend
-    from hand_controller.testing.dxl_emulator import EmulatedBus
+    from hand_controller.testing.dxl_emulator import LATENCY_TIMER_MS, EmulatedBus
 
     config = HandConfig.from_yaml(repo_root() / "config" / "hands" / "leap_hand_dynamixel.yaml")
-    # Slack for the emulator thread of this process on a loaded machine (see test_driver_node.py).
-    config = dataclasses.replace(config, timeout_retries=3)
+    # Slack for the emulator thread of this process on a loaded machine (see hand_controller.testing.dxl_emulator).
+    config = dataclasses.replace(config, latency_timer_ms=LATENCY_TIMER_MS)
     bus = EmulatedBus(realtime=False)
     backend = LeapHandBackend(DynamixelHand(bus.port_name, config), poll_rate_hz=200.0)
     yield bus, backend
@@ -297,8 +297,8 @@ def test_leap_silent_bus_latches_until_recover_reconnects(leap):
 
     bus, backend = leap
     bus.disconnect("silent")
-    wait_until(lambda: read_fails(backend), what="the timeout to latch")
-    assert not backend.hand.connected
+    # The poll thread's bus timeout latches the disconnect (a read may fail earlier, as stale).
+    wait_until(lambda: read_fails(backend) and not backend.hand.connected, what="the timeout to latch")
     with pytest.raises(HandBusError, match=f"{bus.port_name}.*no status packet"):
         backend.read()
     with pytest.raises(HandBusError, match="no status packet"):  # the latched error, not a new one

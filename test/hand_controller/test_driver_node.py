@@ -115,16 +115,15 @@ class Driver:
 def leap(request, tmp_path_factory):
     """An emulated LEAP bus (shuffled motor IDs) and a driver_node on it, for the LEAP tests in order."""
     from hand_controller.drivers.dynamixel_hand import HandConfig
-    from hand_controller.testing.dxl_emulator import EmulatedBus
+    from hand_controller.testing.dxl_emulator import LATENCY_TIMER_MS, EmulatedBus
 
     ros = request.getfixturevalue("ros")
     launch = request.getfixturevalue("launch_module")
     tmp = tmp_path_factory.mktemp("leap")
     data = yaml.safe_load(HAND_CONFIG.read_text())
-    # The emulator answers from a thread of this process, which a loaded machine can starve past the SDK's
-    # ~34 ms status-packet window several times in a row; a real bus needs no such slack. (An unplugged port
-    # still fails at once; a silent one within the backend's 1 s staleness bound.)
-    data["timeout_retries"] = 30
+    # The emulator answers from a thread of this process, which a loaded machine can starve past a USB
+    # adapter's reply window: the driver allows the emulator's (a real bus needs no such slack).
+    data["latency_timer_ms"] = LATENCY_TIMER_MS
     ids = list(range(16))
     random.Random(7).shuffle(ids)
     for joint, motor_id in zip(data["joints"], ids, strict=True):

@@ -158,6 +158,10 @@ class HandConfig:
     return_delay_time_us: int | None = 0  # None: leave the motors' setting alone
     corrupt_retries: int = 2
     timeout_retries: int = 1
+    # How long a status packet may take, as dynamixel-sdk counts it: 2 x this + 2 ms + the transfer time.
+    # 16 ms is the FTDI adapter's default latency timer (what the SDK assumes); a bus answered by another
+    # process (an emulator, a network bridge) on a busy machine needs more.
+    latency_timer_ms: float = 16.0
     torque_on_start: bool = True
     torque_off_on_close: bool = True
     current_unit_mA: float = 1.0  # XC330: 1 mA per unit of Present/Goal Current
@@ -176,6 +180,8 @@ class HandConfig:
             raise ValueError(f"baud_rate {self.baud_rate} is not one dynamixel-sdk supports: {_BAUD_RATES}")
         if self.corrupt_retries < 0 or self.timeout_retries < 0:
             raise ValueError("corrupt_retries and timeout_retries must be >= 0")
+        if not (math.isfinite(self.latency_timer_ms) and self.latency_timer_ms > 0):
+            raise ValueError(f"latency_timer_ms must be a positive number of milliseconds, got {self.latency_timer_ms}")
         if self.return_delay_time_us is not None and not 0 <= self.return_delay_time_us <= 508:
             raise ValueError("return_delay_time_us must be in 0..508 (2 µs steps)")
 
@@ -217,6 +223,19 @@ class HandConfig:
 
         with open(path, encoding="utf-8") as f:
             return cls.from_dict(yaml.safe_load(f) or {})
+
+
+class _PortHandler(dxl.PortHandler):
+    """dynamixel-sdk's port with the reply deadline of :attr:`HandConfig.latency_timer_ms` instead of its
+    module constant (``LATENCY_TIMER = 16``); the formula is the SDK's."""
+
+    def __init__(self, port_name: str, latency_timer_ms: float) -> None:
+        super().__init__(port_name)
+        self.latency_timer_ms = float(latency_timer_ms)
+
+    def setPacketTimeout(self, packet_length: int) -> None:
+        self.packet_start_time = self.getCurrentTime()
+        self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_timer_ms * 2.0 + 2.0
 
 
 def _reject_unknown(where: str, data: Mapping[str, Any], allowed: set[str]) -> None:
@@ -347,7 +366,7 @@ class DynamixelHand:
     # -- start-up --------------------------------------------------------------------------------------------
 
     def _start(self) -> None:
-        port = dxl.PortHandler(self.port_name)
+        port = _PortHandler(self.port_name, self.config.latency_timer_ms)
         try:
             opened = port.openPort() and port.setBaudRate(self.config.baud_rate)
         except (OSError, termios.error) as e:

@@ -15,6 +15,11 @@ Fault injection: ``disconnect()`` (the port vanishes, or with ``mode="silent"`` 
 are never sent) and ``set_hardware_error(id, bits)``. Every instruction packet received is logged, as
 wire bytes and decoded, in ``bus.received`` so tests can assert on the exact byte stream.
 
+Timing: the emulator answers from a thread of the process that runs it, so on a busy machine a status packet
+can take far longer than a USB adapter's 16 ms latency timer; a driver talking to it should allow
+``LATENCY_TIMER_MS`` (``HandConfig(latency_timer_ms=LATENCY_TIMER_MS)``) so that only a packet that never comes
+counts as a timeout.
+
 The protocol helpers here (``crc16``, ``stuff``, ``unstuff``, ``instruction_packet``, ``PacketParser``) are
 an independent implementation of the Protocol 2.0 spec, written to check the SDK against, not to drive
 hardware.
@@ -31,6 +36,8 @@ import time
 import tty
 from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
+
+LATENCY_TIMER_MS = 250.0  # what a driver on this bus should allow for a reply (see the module docstring)
 
 HEADER = b"\xff\xff\xfd\x00"
 BROADCAST_ID = 0xFE

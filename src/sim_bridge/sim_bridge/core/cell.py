@@ -23,8 +23,9 @@ import pybullet as p
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError
 from sim_bridge.core.camera import RgbdFrame, look_at
+from sim_bridge.core.contact_forces import apply_contact_forces
 from sim_bridge.core.render_worker import CameraSpec, RenderWorker
-from sim_bridge.core.scene import apply_contact_forces, object_types
+from sim_bridge.core.scene_config import object_types
 from sim_bridge.core.world import SimRobotBackend, SimWorld, WorldSpec
 
 OPTICAL_FRAME = "camera_color_optical_frame"
