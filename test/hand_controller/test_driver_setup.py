@@ -5,8 +5,8 @@ from __future__ import annotations
 import pytest
 
 from contact_common.node import NodeStartError
+from hand_controller.drivers.registry import BACKENDS, owned_groups, yaml_mapping
 from hand_controller.nodes.driver import INTERFACE
-from hand_controller.nodes.driver_backends import BACKENDS, owned_groups, yaml_mapping
 
 GROUPS = {"arm_controller": ["a1", "a2"], "hand_controller": ["f1", "f2"]}
 

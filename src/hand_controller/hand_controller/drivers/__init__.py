@@ -1,1 +1,2 @@
-"""Real-robot drivers (ROS-free): the LEAP Hand's Dynamixel bus and an emulated bus to test it against."""
+"""Real-robot drivers: the LEAP Hand's Dynamixel bus, Flexiv's RDK, the MOVO bridge (rclpy), an emulated bus to
+test against, and the registry from which ``driver_node`` makes its backend (rclpy)."""

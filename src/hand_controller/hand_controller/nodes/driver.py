@@ -38,7 +38,7 @@ from contact_common.node import (
 from contact_description import load_robot
 from hand_controller.core.trajectory import JointLimits, limits_from_urdf
 from hand_controller.driver_interface import DriverInterface, driver_config, driver_parameters
-from hand_controller.nodes.driver_backends import BACKENDS, Setup, flexiv_rdk
+from hand_controller.drivers.registry import BACKENDS, Setup, flexiv_rdk
 
 INTERFACE = NodeInterface(
     package="hand_controller",

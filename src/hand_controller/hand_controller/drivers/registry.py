@@ -49,7 +49,7 @@ def hand_config_path(name_or_path: str) -> Path:
     if name_or_path.endswith((".yaml", ".yml")) or os.sep in name_or_path:
         return Path(name_or_path).expanduser()
     roots = [Path(os.environ["CONTACT_ROOT"])] if os.environ.get("CONTACT_ROOT") else []
-    roots.append(Path(__file__).resolve().parents[4])  # src/hand_controller/hand_controller/nodes/<this file>
+    roots.append(Path(__file__).resolve().parents[4])  # src/hand_controller/hand_controller/drivers/<this file>
     for root in roots:
         path = root / "config" / "hands" / f"{name_or_path}.yaml"
         if path.is_file():
