@@ -4,11 +4,29 @@ Poses are ``T_world_optical``: the camera's optical frame (z forward, x right, y
 REP 103 camera convention) in the world frame, 4x4 homogeneous, metres.  Intrinsics are
 the :class:`~contact_common.conversions.Intrinsics` of a ``sensor_msgs/CameraInfo``, so a
 rendered image back-projects with the same numbers a real camera driver publishes.
+
+Two renderers give the same images (``renderer``): pybullet's TinyRenderer (software, one
+thread, any client) and OpenGL (``ER_BULLET_HARDWARE_OPENGL``, in a client that has the EGL
+plugin of :mod:`sim_bridge.core.egl`; several times faster).  What differs between them and is
+evened out here:
+
+- pixel centres: TinyRenderer samples at pixel corners (ROS ``u - 0.5, v + 0.5``), OpenGL at the
+  centres; TinyRenderer gets a projection shifted by half a pixel, so both follow K.
+- depth precision: on Mesa the EGL plugin's framebuffer has a 16-bit depth buffer; with the
+  camera's near plane (5 cm) its step is millimetres at a few metres.  OpenGL renders with the near
+  plane moved up to just before the nearest geometry in view (:func:`nearest_depth` over the
+  bodies' bounding boxes; nothing in view is clipped by it), and where that is still too close for
+  a step under 1 mm at the far plane, in two depth ranges, nearer first (:func:`depth_passes`).
+- lighting and background: OpenGL is lit from TinyRenderer's default direction and gets its
+  background colour; its shading (specular highlights) still differs somewhat.  It draws soft
+  bodies without their colour; they are painted from the depth image (:func:`shade`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
+from itertools import pairwise
 
 import numpy as np
 
@@ -16,6 +34,20 @@ from contact_common.conversions import Intrinsics
 
 # OpenGL camera axes (x right, y up, looking down -z) seen from the optical frame.
 _OPTICAL_TO_GL = np.diag([1.0, -1.0, -1.0, 1.0])
+
+RENDERERS = ("tiny", "opengl")
+# TinyRenderer's light when none is given (z up), and its background; OpenGL gets the same.
+TINY_LIGHT_DIRECTION = (-50.0, 30.0, 100.0)
+TINY_AMBIENT, TINY_DIFFUSE = 0.6, 0.35  # its lighting coefficients
+BACKGROUND_RGB = (255, 255, 255)
+# TinyRenderer's pixel (u, v) shows the ray through (u - 0.5, v + 0.5) of its projection.
+_TINY_PIXEL_SHIFT = (-0.5, 0.5)
+# The near plane OpenGL renders with stays this far in front of the nearest bounding box in view
+# (boxes are those of the collision shapes; the visual ones may reach a little further).
+NEAR_MARGIN_M = 0.1
+NEAR_FRACTION = 0.9
+# Largest depth-buffer step (quantisation) allowed at the far end of an OpenGL render pass.
+MAX_DEPTH_STEP_M = 1e-3
 
 
 def look_at(eye, target, up=(0.0, 0.0, 1.0)) -> np.ndarray:
@@ -42,15 +74,18 @@ def view_matrix(T_world_optical: np.ndarray) -> list[float]:
     return T_gl_world.T.reshape(-1).tolist()
 
 
-def projection_matrix(intrinsics: Intrinsics, near: float, far: float) -> list[float]:
+def projection_matrix(
+    intrinsics: Intrinsics, near: float, far: float, pixel_shift: tuple[float, float] = (0.0, 0.0)
+) -> list[float]:
     """pybullet's (column-major) projection matrix that reproduces K exactly, principal point included.
 
     ROS/OpenCV put pixel *centres* at integer coordinates (u = fx X/Z + cx is a pixel index);
     OpenGL puts them at half-integers, hence the half-pixel shift of the principal point.
+    ``pixel_shift`` moves the principal point further, for a rasteriser that samples elsewhere.
     """
     w, h = intrinsics.width, intrinsics.height
     fx, fy = intrinsics.fx, intrinsics.fy
-    cx, cy = intrinsics.cx + 0.5, intrinsics.cy + 0.5
+    cx, cy = intrinsics.cx + 0.5 + pixel_shift[0], intrinsics.cy + 0.5 + pixel_shift[1]
     P = np.array(
         [
             [2 * fx / w, 0.0, 1 - 2 * cx / w, 0.0],
@@ -70,43 +105,205 @@ def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
     return z.astype(np.float32)
 
 
+def depth_passes(near: float, far: float, depth_bits: int = 16, max_step_m: float = MAX_DEPTH_STEP_M) -> list[float]:
+    """Clip-plane depths ``[near, ..., far]``: consecutive pairs are render passes whose depth buffer steps
+    by at most ``max_step_m`` (at a pass's far end ``f`` the step of a ``depth_bits`` buffer is
+    ``f (f / n - 1) 2**-bits``)."""
+    q = 2.0**-depth_bits
+    planes = [far]
+    while planes[-1] > near * (1 + 1e-9):
+        f = planes[-1]
+        planes.append(max(near, f / (1.0 + max_step_m / (f * q))))
+    return planes[::-1]
+
+
+def frustum_planes(intrinsics: Intrinsics, margin_px: float = 1.0) -> np.ndarray:
+    """The four side planes of the camera's view, (4, 3) normals ``n`` in the optical frame: ``n . p >= 0`` inside."""
+    w, h = intrinsics.width, intrinsics.height
+    x0, x1 = ((-0.5 - margin_px - intrinsics.cx) / intrinsics.fx, (w - 0.5 + margin_px - intrinsics.cx) / intrinsics.fx)
+    y0, y1 = ((-0.5 - margin_px - intrinsics.cy) / intrinsics.fy, (h - 0.5 + margin_px - intrinsics.cy) / intrinsics.fy)
+    return np.array([[1.0, 0.0, -x0], [-1.0, 0.0, x1], [0.0, 1.0, -y0], [0.0, -1.0, y1]])
+
+
+def _vertex_solvers(normals: np.ndarray):
+    """For every triple of the constraint normals that meet in a point: (triples, inverses)."""
+    from itertools import combinations
+
+    triples = np.array(list(combinations(range(len(normals)), 3)))
+    A = normals[triples]
+    ok = np.abs(np.linalg.det(A)) > 1e-9
+    return triples[ok], np.linalg.inv(A[ok])
+
+
+def nearest_depth(
+    lo: np.ndarray, hi: np.ndarray, T_world_optical: np.ndarray, intrinsics: Intrinsics, near: float, far: float
+) -> float:
+    """Smallest depth (optical z) of any point of the world-frame boxes ``lo``..``hi`` (N, 3) inside the view.
+
+    The view is the frustum between ``near`` and ``far``; the result is ``far`` when no box reaches
+    into it.  Exact for boxes: the minimum of a linear function over the convex polytope
+    box ∩ frustum is at one of its vertices, each the meeting point of three of its 12 planes.
+    """
+    lo, hi = np.atleast_2d(np.asarray(lo, dtype=np.float64)), np.atleast_2d(np.asarray(hi, dtype=np.float64))
+    if not len(lo):
+        return far
+    T = np.asarray(T_world_optical, dtype=np.float64)
+    R, eye = T[:3, :3], T[:3, 3]
+    # Constraints n . p >= b on optical-frame points p: box (world x = R p + eye), frustum sides, near, far.
+    normals = np.vstack([R, -R, frustum_planes(intrinsics), [[0.0, 0.0, 1.0], [0.0, 0.0, -1.0]]])
+    b = np.zeros((len(lo), len(normals)))
+    b[:, 0:3], b[:, 3:6] = lo - eye, -(hi - eye)
+    b[:, 10], b[:, 11] = near, -far
+    triples, inverses = _vertex_solvers(normals)
+    vertices = np.einsum("tij,ntj->nti", inverses, b[:, triples])  # (boxes, triples, 3)
+    inside = np.all(vertices @ normals.T >= b[:, None, :] - 1e-7, axis=2)
+    depth = np.where(inside, vertices[..., 2], np.inf)
+    return float(min(depth.min(), far))
+
+
+def scene_boxes(client: int) -> tuple[np.ndarray, np.ndarray]:
+    """World-frame bounding boxes (lo, hi) of every body and link of a pybullet client (collision shapes)."""
+    import pybullet as p
+
+    boxes = []
+    for i in range(p.getNumBodies(physicsClientId=client)):
+        body = p.getBodyUniqueId(i, physicsClientId=client)
+        for link in range(-1, p.getNumJoints(body, physicsClientId=client)):
+            boxes.append(p.getAABB(body, link, physicsClientId=client))
+    if not boxes:
+        return np.zeros((0, 3)), np.zeros((0, 3))
+    arr = np.asarray(boxes, dtype=np.float64)
+    return arr[:, 0], arr[:, 1]
+
+
+def shade(
+    depth_m: np.ndarray, mask: np.ndarray, intrinsics: Intrinsics, T_world_optical: np.ndarray, colour
+) -> np.ndarray:
+    """RGB (uint8, one row per pixel of ``mask``) of a matte surface of ``colour`` lit as TinyRenderer lights it.
+
+    Normals come from the depth image (the surface facing the camera); TinyRenderer's light:
+    ``ambient + diffuse * max(0, n . l)`` from :data:`TINY_LIGHT_DIRECTION`, its specular term left out.
+    """
+    vs, us = np.nonzero(mask)
+    v0, v1, u0, u1 = max(vs.min() - 1, 0), vs.max() + 2, max(us.min() - 1, 0), us.max() + 2
+    z = depth_m[v0:v1, u0:u1].astype(np.float64)
+    v, u = np.mgrid[v0:v1, u0:u1]
+    points = np.stack([(u - intrinsics.cx) / intrinsics.fx * z, (v - intrinsics.cy) / intrinsics.fy * z, z], -1)
+    dv, du = np.gradient(points, axis=(0, 1))
+    normals = np.cross(dv, du)
+    normals /= np.linalg.norm(normals, axis=-1, keepdims=True) + 1e-12
+    normals[np.sum(normals * points, axis=-1) > 0] *= -1.0  # towards the camera
+    light = np.asarray(T_world_optical, dtype=np.float64)[:3, :3].T @ np.asarray(TINY_LIGHT_DIRECTION)
+    lit = np.clip(normals @ (light / np.linalg.norm(light)), 0.0, 1.0)
+    intensity = np.nan_to_num(TINY_AMBIENT + TINY_DIFFUSE * lit, nan=TINY_AMBIENT)[vs - v0, us - u0]
+    return np.clip(np.rint(255.0 * intensity[:, None] * np.asarray(colour, dtype=np.float64)[:3]), 0, 255).astype(
+        np.uint8
+    )
+
+
 @dataclass
 class RgbdFrame:
     rgb: np.ndarray  # (H, W, 3) uint8
     depth_m: np.ndarray  # (H, W) float32, NaN where nothing was hit
-    segmentation: np.ndarray  # (H, W) int32: pybullet body | (link + 1) << 24, -1 for background
+    segmentation: np.ndarray | None  # (H, W) int32: pybullet body | (link + 1) << 24, -1 for background
 
 
 class PybulletCamera:
-    """Renders RGB, metric depth and segmentation from a pybullet client."""
+    """Renders RGB, metric depth and segmentation from a pybullet client.
 
-    def __init__(self, intrinsics: Intrinsics, near: float = 0.05, far: float = 5.0):
+    ``renderer``: ``"tiny"`` (TinyRenderer, any client) or ``"opengl"`` (the client must have
+    pybullet's EGL plugin, :func:`sim_bridge.core.egl.connect`).  ``segmentation=False`` skips the
+    segmentation mask (``RgbdFrame.segmentation`` is then None; OpenGL saves a render pass).
+    """
+
+    def __init__(
+        self,
+        intrinsics: Intrinsics,
+        near: float = 0.05,
+        far: float = 5.0,
+        renderer: str = "tiny",
+        segmentation: bool = True,
+        depth_bits: int = 16,
+    ):
         if not 0 < near < far:
             raise ValueError("need 0 < near < far")
+        if renderer not in RENDERERS:
+            raise ValueError(f"renderer must be one of {', '.join(RENDERERS)}, got {renderer!r}")
         self.intrinsics = intrinsics
         self.near, self.far = near, far
-        self._projection = projection_matrix(intrinsics, near, far)
+        self.renderer = renderer
+        self.segmentation = segmentation
+        self.depth_bits = depth_bits  # of OpenGL's depth buffer (sim_bridge.core.egl.GlInfo.depth_bits)
+        self._projection = projection_matrix(intrinsics, near, far, _TINY_PIXEL_SHIFT)
 
-    def render(self, client: int, T_world_optical: np.ndarray) -> RgbdFrame:
+    def render(
+        self, client: int, T_world_optical: np.ndarray, soft_colours: Mapping[int, Sequence[float]] | None = None
+    ) -> RgbdFrame:
+        """One frame.  ``soft_colours``: body id → RGB(A) in [0, 1] of the soft bodies, which pybullet's
+        OpenGL renderer draws without their colour (white or black); OpenGL paints them (:func:`shade`)."""
+        if self.renderer == "tiny":
+            return self._render(client, T_world_optical, self.near, self.far, self.segmentation)
+        segmentation = self.segmentation or bool(soft_colours)
+        planes = depth_passes(self.render_near(client, T_world_optical), self.far, self.depth_bits)
+        passes = [self._render(client, T_world_optical, n, f, segmentation) for n, f in pairwise(planes)]
+        frame = passes[-1]
+        for nearer in reversed(passes[:-1]):  # a surface in a nearer pass hides whatever the farther one saw
+            hit = np.isfinite(nearer.depth_m)
+            frame.rgb[hit], frame.depth_m[hit] = nearer.rgb[hit], nearer.depth_m[hit]
+            if frame.segmentation is not None:
+                frame.segmentation[hit] = nearer.segmentation[hit]
+        frame.rgb[~np.isfinite(frame.depth_m)] = BACKGROUND_RGB
+        for body, colour in (soft_colours or {}).items():
+            mask = (frame.segmentation & 0xFFFFFF) == body
+            if mask.any():
+                frame.rgb[mask] = shade(frame.depth_m, mask, self.intrinsics, T_world_optical, colour)
+        if not self.segmentation:
+            frame.segmentation = None
+        return frame
+
+    def _render(self, client: int, T_world_optical: np.ndarray, near: float, far: float, seg: bool) -> RgbdFrame:
         import pybullet as p
 
         w, h = self.intrinsics.width, self.intrinsics.height
-        _, _, rgba, depth, seg = p.getCameraImage(
+        if self.renderer == "tiny":
+            extra = {"renderer": p.ER_TINY_RENDERER}
+            projection = self._projection
+        else:
+            extra = {"renderer": p.ER_BULLET_HARDWARE_OPENGL, "lightDirection": TINY_LIGHT_DIRECTION}
+            projection = projection_matrix(self.intrinsics, near, far)
+        _, _, rgba, depth, mask = p.getCameraImage(
             w,
             h,
             viewMatrix=view_matrix(T_world_optical),
-            projectionMatrix=self._projection,
-            renderer=p.ER_TINY_RENDERER,
-            flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX,
+            projectionMatrix=projection,
+            flags=p.ER_SEGMENTATION_MASK_OBJECT_AND_LINKINDEX if seg else p.ER_NO_SEGMENTATION_MASK,
             physicsClientId=client,
+            **extra,
         )
-        rgba = np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)
-        depth_m = linearize_depth(np.asarray(depth).reshape(h, w), self.near, self.far)
         return RgbdFrame(
-            rgb=np.ascontiguousarray(rgba[..., :3]),
-            depth_m=depth_m,
-            segmentation=np.asarray(seg, dtype=np.int32).reshape(h, w),
+            rgb=np.array(np.asarray(rgba, dtype=np.uint8).reshape(h, w, 4)[..., :3]),
+            depth_m=linearize_depth(np.asarray(depth).reshape(h, w), near, far),
+            segmentation=np.asarray(mask, dtype=np.int32).reshape(h, w) if seg else None,
         )
+
+    def render_near(self, client: int, T_world_optical: np.ndarray) -> float:
+        """The near plane OpenGL renders with: a margin in front of the nearest bounding box in view."""
+        lo, hi = scene_boxes(client)
+        nearest = nearest_depth(
+            lo - NEAR_MARGIN_M, hi + NEAR_MARGIN_M, T_world_optical, self.intrinsics, self.near, self.far
+        )
+        return max(self.near, NEAR_FRACTION * nearest)
+
+
+def noisy_depth(depth_m: np.ndarray, rng: np.random.Generator, sigma_m: float, dropout: float) -> np.ndarray:
+    """A copy of ``depth_m`` with Gaussian noise of ``sigma_m`` at 1 m (growing with depth squared) and
+    a fraction ``dropout`` of the pixels dropped (NaN), as a structured-light camera has them."""
+    depth = depth_m.copy()
+    if sigma_m > 0:
+        depth += rng.standard_normal(depth.shape).astype(np.float32) * float(sigma_m) * depth * depth
+    if dropout > 0:
+        depth[rng.random(depth.shape) < float(dropout)] = np.nan
+    return depth
 
 
 def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:

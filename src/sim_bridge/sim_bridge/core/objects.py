@@ -412,10 +412,15 @@ class BreadSliceParams:
 
 
 def floor_model() -> UrdfModel:
-    """The ground: a thick collision slab below z = 0 and a large visual tile."""
+    """The ground: a thick collision slab below z = 0 and a large visual tile.
+
+    The tile is 10 cm thick although only its top shows: pybullet's OpenGL renderer tessellates a
+    box through a convex hull that flattens one much thinner than it is wide (8 m x 1 cm became a
+    plane through its centre, 5 mm below the top).
+    """
     shapes = [
         _box((20.0, 20.0, 1.0), (0.0, 0.0, -0.5), visual=False),
-        _box((8.0, 8.0, 0.01), (0.0, 0.0, -0.005), rgba=(0.55, 0.55, 0.52, 1.0), collision=False),
+        _box((8.0, 8.0, 0.1), (0.0, 0.0, -0.05), rgba=(0.55, 0.55, 0.52, 1.0), collision=False),
     ]
     return UrdfModel("floor", [Link("body", shapes)], mass_kg=1.0)
 
