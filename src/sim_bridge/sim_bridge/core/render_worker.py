@@ -1,16 +1,24 @@
 """Camera rendering in a separate process, on a mirror of the simulated world.
 
-pybullet keeps the GIL while ``getCameraImage`` runs (about 140 ms for 640x480 with the TINY
-renderer here), which would stall the physics loop and the 100 Hz joint states of the node
-that owns the world.  So a worker process builds the same world from the same
-:class:`~sim_bridge.core.world.WorldSpec` (same body ids), and for each frame receives a
-:class:`~sim_bridge.core.world.WorldSnapshot` (plus any spawn/remove since the last one),
-applies it and renders; the owner waits on a pipe, which releases the GIL.
+pybullet keeps the GIL while ``getCameraImage`` runs, which would stall the physics loop and the
+100 Hz joint states of the node that owns the world.  So a worker process builds the same world
+from the same :class:`~sim_bridge.core.world.WorldSpec` (same body ids), and for each frame
+receives a :class:`~sim_bridge.core.world.WorldSnapshot` (plus any spawn/remove since the last
+one), applies it and renders; the owner waits on a pipe, which releases the GIL.
+
+The renderer (``renderer``): ``opengl`` is pybullet's OpenGL renderer through EGL
+(:mod:`sim_bridge.core.egl`; on llvmpipe where there is no GPU), ``tiny`` its TinyRenderer;
+``auto`` tries OpenGL and falls back to TinyRenderer when EGL does not start.  EGL's failure can
+end the process that tries it, which is one more reason it happens in the worker: the owner sees
+the worker go, and starts another one on TinyRenderer.  The worker renders at a lower CPU
+priority (``nice``) than the owner, so a busy renderer does not starve the physics loop.
 """
 
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
+import tempfile
 import traceback
 from dataclasses import dataclass
 
@@ -19,6 +27,9 @@ import numpy as np
 from contact_common.conversions import Intrinsics
 from sim_bridge.core.camera import RgbdFrame
 
+RENDERER_CHOICES = ("auto", "opengl", "tiny")
+WORKER_NICENESS = 5
+
 
 @dataclass(frozen=True)
 class CameraSpec:
@@ -26,15 +37,71 @@ class CameraSpec:
     T_world_optical: np.ndarray
     near_m: float = 0.05
     far_m: float = 6.0
+    segmentation: bool = True
 
 
-def _serve(conn, spec, camera: CameraSpec) -> None:
+class _Mirror:
+    """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it."""
+
+    def __init__(self, spec, renderer: str, log_path: str | None):
+        import pybullet as p
+
+        from sim_bridge.core import egl
+        from sim_bridge.core.world import SimWorld
+
+        self.info = None
+        if renderer == "opengl":
+            self.client, self.info = egl.connect(log_path)
+        else:
+            self.client = p.connect(p.DIRECT)
+        self._log_path = log_path
+        try:
+            self.world = SimWorld(spec, client=self.client)
+        except Exception:
+            self.close()
+            raise
+
+    def soft_colours(self) -> dict[int, tuple]:
+        """Soft body → its colour (OpenGL draws soft bodies without it; the camera paints them)."""
+        if self.info is None:
+            return {}
+        return {
+            obj.root: tuple(obj.config.params.rgba)
+            for obj in self.world.scene.objects.values()
+            if obj.soft and obj.config is not None and hasattr(obj.config.params, "rgba")
+        }
+
+    def close(self) -> None:
+        import pybullet as p
+
+        from sim_bridge.core.egl import redirect_stdio
+
+        if p.isConnected(self.client):
+            with redirect_stdio(self._log_path if self.info else None):  # the plugin's goodbye
+                p.disconnect(self.client)
+
+
+def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) -> None:
     from sim_bridge.core.camera import PybulletCamera
-    from sim_bridge.core.world import SimWorld
+    from sim_bridge.core.egl import redirect_stdio
 
     try:
-        world = SimWorld(spec)
-        renderer = PybulletCamera(camera.intrinsics, near=camera.near_m, far=camera.far_m)
+        os.nice(WORKER_NICENESS)
+    except OSError:
+        pass
+    try:
+        mirror = _Mirror(spec, renderer, log_path)
+        conn.send(("renderer", mirror.info.describe() if mirror.info else "TinyRenderer"))
+        camera_ = PybulletCamera(
+            camera.intrinsics,
+            camera.near_m,
+            camera.far_m,
+            renderer=renderer,
+            segmentation=camera.segmentation,
+            depth_bits=mirror.info.depth_bits if mirror.info else 16,
+        )
+        with redirect_stdio(log_path if mirror.info else None):  # first frame: shaders, driver chatter
+            camera_.render(mirror.client, camera.T_world_optical, mirror.soft_colours())
     except Exception as exc:  # noqa: BLE001 - sent to the owner, who reports it
         conn.send(("error", f"{type(exc).__name__}: {exc}"))
         return
@@ -49,42 +116,94 @@ def _serve(conn, spec, camera: CameraSpec) -> None:
             break
         try:
             if kind == "reset":
-                world.close()
-                world = SimWorld(request[1])
+                mirror.close()
+                mirror = _Mirror(request[1], renderer, log_path)
                 conn.send(("ok", None))
             elif kind == "render":
                 _, snapshot, ops, T_world_optical = request
                 if ops:
-                    world.replay(ops)
-                world.apply_snapshot(snapshot)
-                frame = renderer.render(world.client, T_world_optical)
-                conn.send(("frame", frame))
+                    mirror.world.replay(ops)
+                mirror.world.apply_snapshot(snapshot)
+                conn.send(("frame", camera_.render(mirror.client, T_world_optical, mirror.soft_colours())))
         except Exception:  # noqa: BLE001 - the owner logs it and carries on
             conn.send(("error", traceback.format_exc(limit=3)))
-    world.close()
+    mirror.close()
 
 
 class RenderWorker:
-    """Owner side: start the worker, then ``render(snapshot, ops, T)`` → :class:`RgbdFrame`."""
+    """Owner side: start the worker, then ``render(snapshot, ops, T)`` → :class:`RgbdFrame`.
 
-    def __init__(self, spec, camera: CameraSpec, timeout_s: float = 120.0):
+    After start: ``renderer`` is the one that runs (``opengl`` or ``tiny``), ``description`` says
+    what renders (e.g. the OpenGL driver), ``fallback`` why ``auto`` ended on TinyRenderer (else None).
+    """
+
+    def __init__(self, spec, camera: CameraSpec, renderer: str = "auto", timeout_s: float = 120.0):
+        if renderer not in RENDERER_CHOICES:
+            raise ValueError(f"renderer must be one of {', '.join(RENDERER_CHOICES)}, got {renderer!r}")
+        self.camera = camera
+        self.fallback: str | None = None
+        fd, self._log_path = tempfile.mkstemp(prefix="sim-render-", suffix=".log")
+        os.close(fd)
+        self._proc = None
+        if renderer in ("auto", "opengl"):
+            try:
+                self._start(spec, "opengl", timeout_s)
+                return
+            except RuntimeError as exc:
+                self._stop_process()
+                if renderer == "opengl":
+                    self._remove_log()
+                    raise RuntimeError(f"renderer opengl: {exc}") from None
+                self.fallback = str(exc)
+        try:
+            self._start(spec, "tiny", timeout_s)
+        except RuntimeError:
+            self._stop_process()
+            self._remove_log()
+            raise
+
+    @property
+    def summary(self) -> str:
+        """One line for the log: which renderer runs, and why when it is not the one asked for."""
+        if self.fallback:
+            return f"camera renderer: tiny (TinyRenderer; OpenGL through EGL did not start: {self.fallback})"
+        return f"camera renderer: {self.renderer} ({self.description})"
+
+    def _start(self, spec, renderer: str, timeout_s: float) -> None:
         ctx = mp.get_context("spawn")  # never fork a process that holds DDS participants
         self._conn, child = ctx.Pipe()
-        self._proc = ctx.Process(target=_serve, args=(child, spec, camera), daemon=True, name="sim-render")
+        self._proc = ctx.Process(
+            target=_serve, args=(child, spec, self.camera, renderer, self._log_path), daemon=True, name="sim-render"
+        )
         self._proc.start()
         child.close()
-        self.camera = camera
+        self.renderer = renderer
+        self.description = self._reply(timeout_s, "renderer")
         self._reply(timeout_s, "ready")
 
     def _reply(self, timeout_s: float, expected: str):
-        if not self._conn.poll(timeout_s):
-            raise RuntimeError(f"render worker gave no answer within {timeout_s:.0f} s")
-        kind, payload = self._conn.recv()
+        try:
+            if not self._conn.poll(timeout_s):
+                raise RuntimeError(f"render worker gave no answer within {timeout_s:.0f} s")
+            kind, payload = self._conn.recv()
+        except (EOFError, ConnectionError):
+            raise RuntimeError(self._death()) from None
         if kind == "error":
             raise RuntimeError(f"render worker: {payload}")
         if kind != expected:
             raise RuntimeError(f"render worker: expected {expected!r}, got {kind!r}")
         return payload
+
+    def _death(self) -> str:
+        """Why the worker went: its exit status and the last line it printed (the EGL plugin's reason)."""
+        self._proc.join(timeout=5.0)
+        try:
+            with open(self._log_path, errors="replace") as f:
+                lines = [line.strip() for line in f if line.strip()]
+        except OSError:
+            lines = []
+        said = f": {lines[-1]}" if lines else ""
+        return f"render worker exited (status {self._proc.exitcode}){said}"
 
     def render(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0) -> RgbdFrame:
         self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
@@ -94,7 +213,9 @@ class RenderWorker:
         self._conn.send(("reset", spec))
         self._reply(timeout_s, "ok")
 
-    def close(self) -> None:
+    def _stop_process(self) -> None:
+        if self._proc is None:
+            return
         try:
             self._conn.send(("stop",))
         except (BrokenPipeError, OSError):
@@ -104,3 +225,14 @@ class RenderWorker:
             self._proc.kill()
             self._proc.join(timeout=2.0)
         self._conn.close()
+        self._proc = None
+
+    def _remove_log(self) -> None:
+        try:
+            os.unlink(self._log_path)
+        except OSError:
+            pass
+
+    def close(self) -> None:
+        self._stop_process()
+        self._remove_log()

@@ -21,6 +21,7 @@ from typing import Any
 
 import numpy as np
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 
 from contact_common.conversions import (
     Intrinsics,
@@ -49,6 +50,7 @@ INTERFACE = NodeInterface(
         Param("robot_base_xyz", [0.0], "robot base position in the world [m]; one element = the robot's default"),
         Param("robot_base_rpy", [0.0], "robot base roll, pitch, yaw [rad]; one element = the robot's default"),
         Param("camera_enabled", True, "render and publish the RGB-D camera"),
+        Param("renderer", "auto", "camera: auto (OpenGL via EGL, else tiny), opengl or tiny; reads back the one used"),
         Param("camera_width", 640, "image width [px]"),
         Param("camera_height", 480, "image height [px]"),
         Param("camera_rate_hz", 10.0, "frame rate target [Hz] (rendering bounds it: ~7 Hz at 640x480 here)"),
@@ -160,10 +162,13 @@ class SimNode(Node):
         if self.p["camera_enabled"]:
             from sim_bridge.core.render_worker import CameraSpec, RenderWorker
 
+            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.p["publish_segmentation"])
             try:
-                self.render = RenderWorker(self.spec, CameraSpec(self.intrinsics, self.T_world_optical))
-            except RuntimeError as exc:
+                self.render = RenderWorker(self.spec, camera, renderer=self.p["renderer"])
+            except (RuntimeError, ValueError) as exc:
                 raise NodeStartError(str(exc)) from None
+            (self.get_logger().warning if self.render.fallback else self.get_logger().info)(self.render.summary)
+            self.set_parameters([Parameter("renderer", value=self.render.renderer)])
             self._threads.append(threading.Thread(target=self._camera_loop, name="sim-camera", daemon=True))
         else:
             self.render = None
@@ -220,21 +225,11 @@ class SimNode(Node):
             self._stop.wait(max(0.0, next_t - time.monotonic()))
             next_t = max(next_t, time.monotonic() - period)
 
-    def _noisy_depth(self, depth_m: np.ndarray) -> np.ndarray:
-        depth = depth_m.copy()
-        sigma = float(self.p["depth_noise_std_m"])
-        if sigma > 0:
-            depth += self._rng.standard_normal(depth.shape).astype(np.float32) * sigma * depth * depth
-        dropout = float(self.p["depth_dropout"])
-        if dropout > 0:
-            depth[self._rng.random(depth.shape) < dropout] = np.nan
-        return depth
-
     def _publish_frame(self, frame, stamp_ns: int) -> None:
-        from sim_bridge.core.camera import depth_to_millimetres
+        from sim_bridge.core.camera import depth_to_millimetres, noisy_depth
 
         stamp = to_stamp(stamp_ns)
-        depth_m = self._noisy_depth(frame.depth_m)
+        depth_m = noisy_depth(frame.depth_m, self._rng, self.p["depth_noise_std_m"], self.p["depth_dropout"])
         if self.p["depth_format"] == "16UC1":
             depth = array_to_image(depth_to_millimetres(depth_m), "16UC1", OPTICAL_FRAME, stamp)
         else:
