@@ -1,14 +1,17 @@
 #!/usr/bin/env python3
-"""sim_node rates: RGB-D frames and joint states received by a second process.
+"""sim_node rates: RGB-D frames and joint states received by a second process, per camera renderer.
 
-For each (robot, resolution) it starts ``sim_node`` on a private ROS domain, waits until its
-topics match, then counts for ``--seconds`` what arrives: colour and depth images (sensor-data
-QoS) and ``joint_states``.  While it counts, a trajectory goal runs on the arm so the rates are
-those of a working cell, not an idle one.
+For each (robot, scene, resolution) it starts ``sim_node`` once per renderer (``renderer:=tiny``,
+``renderer:=opengl``) on a private ROS domain, waits until its topics match, then counts for
+``--seconds`` what arrives: colour and depth images (sensor-data QoS) and ``joint_states``.  While
+it counts, a trajectory goal runs on the arm so the rates are those of a working cell, not an idle
+one.  The renderer each node reports (its ``renderer`` parameter) is checked.
 
-    python bench/sim.py [--seconds 8] [--robots flexiv_leap movo] [--scene kitchen]
+    python bench/sim.py [--seconds 8] [--robots flexiv_leap movo] [--scenes kitchen tabletop]
+                        [--resolutions 640x480 320x240] [--renderers tiny opengl]
 
-Prints a table, then one JSON line last.
+Prints one line per (robot, scene, resolution) with the renderers side by side and the ratio of
+their RGB-D rates (OpenGL / TinyRenderer), then one JSON line last.
 """
 
 from __future__ import annotations
@@ -25,11 +28,12 @@ import time
 import numpy as np
 
 
-def measure(robot: str, scene: str, width: int, height: int, seconds: float, env: dict) -> dict:
+def measure(robot: str, scene: str, width: int, height: int, renderer: str, seconds: float, env: dict) -> dict:
     import rclpy
     from control_msgs.action import FollowJointTrajectory
     from rclpy.action import ActionClient
     from rclpy.executors import SingleThreadedExecutor
+    from rclpy.parameter_client import AsyncParameterClient
     from sensor_msgs.msg import Image, JointState
     from trajectory_msgs.msg import JointTrajectoryPoint
 
@@ -49,6 +53,8 @@ def measure(robot: str, scene: str, width: int, height: int, seconds: float, env
         f"camera_height:={height}",
         "-p",
         "camera_rate_hz:=30.0",
+        "-p",
+        f"renderer:={renderer}",
     ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     context = rclpy.Context()
@@ -79,6 +85,16 @@ def measure(robot: str, scene: str, width: int, height: int, seconds: float, env
                 raise RuntimeError(f"sim_node ({robot}, {width}x{height}) did not come up")
             time.sleep(0.05)
         startup_s = time.monotonic() - t0
+        params = AsyncParameterClient(node, "sim")
+        if not params.wait_for_services(timeout_sec=30.0):
+            raise RuntimeError("sim_node's parameter services did not come up")
+        reply = params.get_parameters(["renderer"])
+        deadline = time.monotonic() + 30.0
+        while not reply.done() and time.monotonic() < deadline:
+            time.sleep(0.05)
+        running = reply.result().values[0].string_value if reply.done() else "?"
+        if running != renderer:
+            raise RuntimeError(f"sim_node asked for renderer {renderer} runs {running!r}")
         joints = list(description.groups[arm])
         goal = FollowJointTrajectory.Goal()
         goal.trajectory.joint_names = joints
@@ -108,6 +124,7 @@ def measure(robot: str, scene: str, width: int, height: int, seconds: float, env
         "robot": robot,
         "scene": scene,
         "resolution": f"{width}x{height}",
+        "renderer": renderer,
         "color_hz": rates["color"],
         "depth_hz": rates["depth"],
         "joint_states_hz": rates["joint_states"],
@@ -119,8 +136,9 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=8.0)
     parser.add_argument("--robots", nargs="+", default=["flexiv_leap", "movo"])
-    parser.add_argument("--scene", default="kitchen")
+    parser.add_argument("--scenes", nargs="+", default=["kitchen", "tabletop"])
     parser.add_argument("--resolutions", nargs="+", default=["640x480", "320x240"])
+    parser.add_argument("--renderers", nargs="+", default=["tiny", "opengl"], choices=["tiny", "opengl"])
     args = parser.parse_args()
 
     from contact_common.testing import claim_domain_id, isolated_env
@@ -138,19 +156,26 @@ def main() -> int:
             )
         }
     )
-    rows = []
+    rows, pairs = [], []
     for robot in args.robots:
-        for res in args.resolutions:
-            w, h = (int(v) for v in res.split("x"))
-            row = measure(robot, args.scene, w, h, args.seconds, env)
-            rows.append(row)
-            print(
-                f"{robot:<16} {res:>8}  colour {row['color_hz']:5.1f} Hz  depth {row['depth_hz']:5.1f} Hz  "
-                f"joint_states {row['joint_states_hz']:6.1f} Hz  (start-up {row['startup_s']:.1f} s)",
-                flush=True,
-            )
+        for scene in args.scenes:
+            for res in args.resolutions:
+                w, h = (int(v) for v in res.split("x"))
+                by = {r: measure(robot, scene, w, h, r, args.seconds, env) for r in args.renderers}
+                rows.extend(by.values())
+                cells = "  ".join(
+                    f"{r} {row['color_hz']:5.1f}/{row['depth_hz']:5.1f} Hz (joints {row['joint_states_hz']:5.1f} Hz)"
+                    for r, row in by.items()
+                )
+                pair = {"robot": robot, "scene": scene, "resolution": res}
+                if {"tiny", "opengl"} <= by.keys():
+                    rate = {r: min(by[r]["color_hz"], by[r]["depth_hz"]) for r in ("tiny", "opengl")}
+                    pair["ratio"] = rate["opengl"] / rate["tiny"] if rate["tiny"] > 0 else float("inf")
+                    cells += f"  ratio {pair['ratio']:.2f}x"
+                pairs.append(pair)
+                print(f"{robot:<14} {scene:<10} {res:>8}  colour/depth: {cells}", flush=True)
     lock.close()
-    print(json.dumps({"bench": "sim", "cpu_cores": os.cpu_count(), "results": rows}))
+    print(json.dumps({"bench": "sim", "cpu_cores": os.cpu_count(), "results": rows, "ratios": pairs}))
     return 0
 
 
