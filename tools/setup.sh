@@ -3,7 +3,8 @@
 #
 # Steps (each skipped when its inputs did not change since it last succeeded; the stamps
 # live in .venv/.stamps):
-#   1. Debian packages (only those missing): cmake, g++, make, libusb-1.0-0 (open3d).
+#   1. Debian packages (only those missing): cmake, g++, make, libusb-1.0-0 (open3d), and
+#      libegl1, libegl-mesa0, libgl1-mesa-dri (sim_node's camera: OpenGL through EGL, llvmpipe without a GPU).
 #   2. .venv on Python 3.11.
 #   3. Python distributions: requirements/requirements.txt pinned by constraints.txt,
 #      then the prefix baked into the ros-jazzy wheels is rewritten (tools/fix_ros_prefix.py).
@@ -37,6 +38,9 @@ command -v cmake >/dev/null || need_deb+=(cmake)
 command -v g++ >/dev/null || need_deb+=(g++)
 command -v make >/dev/null || need_deb+=(make)
 dpkg -s libusb-1.0-0 >/dev/null 2>&1 || need_deb+=(libusb-1.0-0)
+for deb in libegl1 libegl-mesa0 libgl1-mesa-dri; do
+    dpkg -s "$deb" >/dev/null 2>&1 || need_deb+=("$deb")
+done
 if ((${#need_deb[@]})); then
     if [[ $(id -u) -ne 0 ]]; then
         die "missing Debian packages: ${need_deb[*]} (run: sudo apt-get install -y ${need_deb[*]})"
