@@ -95,6 +95,41 @@ def test_camera_topics_and_ground_truth_tables(flexiv_sim, ros):
     assert frames == {("world", "base_link"), ("base_link", "camera_color_optical_frame")}
 
 
+def renderer_in_use(ros, node: str) -> str:
+    from rcl_interfaces.srv import GetParameters
+
+    reply = ros.call(GetParameters, f"{node}/get_parameters", GetParameters.Request(names=["renderer"]), timeout=30)
+    return reply.values[0].string_value
+
+
+def test_the_camera_renderer_reads_back(flexiv_sim, ros):
+    # auto: OpenGL through EGL wherever EGL starts (make setup installs Mesa's), else TinyRenderer.
+    running = renderer_in_use(ros, "/sim")
+    assert running in ("opengl", "tiny")
+    assert ("camera renderer: " + running) in flexiv_sim.output()
+
+
+def test_without_egl_the_node_runs_on_tinyrenderer(ros, launch):
+    from sensor_msgs.msg import Image
+
+    from contact_common.conversions import image_to_array
+    from contact_common.qos import SENSOR_DATA
+
+    ns = "/noegl"  # the module's simulator is still running on this domain
+    proc = launch("sim_node", params={"robot": "flexiv_leap", "scene": "tabletop", **SIM_PARAMS},
+                  remap={"__ns": ns}, env={"__EGL_VENDOR_LIBRARY_FILENAMES": "/nonexistent/egl_vendor.json"})
+    color = ros.subscribe(Image, f"{ns}/camera/color/image_raw", SENSOR_DATA)
+    try:
+        rgb = image_to_array(color.wait_for(1, 90)[-1])
+    finally:
+        ros.unsubscribe(color)
+    assert rgb.shape == (120, 160, 3) and rgb.std() > 5
+    assert renderer_in_use(ros, f"{ns}/sim") == "tiny"
+    lines = [line for line in proc.output().splitlines() if "camera renderer" in line]
+    assert len(lines) == 1 and "OpenGL through EGL did not start" in lines[0] and "TinyRenderer" in lines[0], lines
+    assert proc.alive()
+
+
 def test_arm_and_hand_follow_trajectories(flexiv_sim, ros):
     from contact_description import load_robot
 
