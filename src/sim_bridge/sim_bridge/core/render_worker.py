@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import signal
 import tempfile
 import traceback
 from dataclasses import dataclass
@@ -85,6 +86,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
     from sim_bridge.core.camera import PybulletCamera
     from sim_bridge.core.egl import redirect_stdio
 
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # Ctrl-C is the owner's; it stops the worker (or the pipe closes)
     try:
         os.nice(WORKER_NICENESS)
     except OSError:
