@@ -22,14 +22,9 @@ import pytest
 
 from contact_common.conversions import Intrinsics
 from sim_bridge.core import egl
-from sim_bridge.core.camera import (
-    PybulletCamera,
-    depth_passes,
-    depth_to_millimetres,
-    look_at,
-    nearest_depth,
-)
+from sim_bridge.core.camera import PybulletCamera, depth_passes, depth_to_millimetres, look_at
 from sim_bridge.core.spatial import matrix_to_quaternion
+from sim_bridge.core.view_bounds import nearest_depth
 from sim_bridge.core.world import SimWorld, WorldSpec
 
 SCENES = ["kitchen", "tabletop", "cloth", "rope", "plasticine"]
