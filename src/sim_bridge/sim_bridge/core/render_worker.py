@@ -20,6 +20,7 @@ import multiprocessing as mp
 import os
 import signal
 import tempfile
+import threading
 import traceback
 from dataclasses import dataclass
 
@@ -30,6 +31,10 @@ from sim_bridge.core.camera import RgbdFrame
 
 RENDERER_CHOICES = ("auto", "opengl", "tiny")
 WORKER_NICENESS = 5
+# glibc hands blocks over 128 KiB straight back to the kernel; a frame's buffers (pybullet's, the
+# renderer's, numpy's: megabytes) would then come back as fresh zeroed pages every frame, which cost
+# ~15 % of an OpenGL frame in page faults.  The worker keeps them instead.
+_MALLOC_KEEP_BYTES = 1 << 30
 
 
 @dataclass(frozen=True)
@@ -91,6 +96,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
         os.nice(WORKER_NICENESS)
     except OSError:
         pass
+    _keep_freed_memory()
     try:
         mirror = _Mirror(spec, renderer, log_path)
         conn.send(("renderer", mirror.info.describe() if mirror.info else "TinyRenderer"))
@@ -132,6 +138,18 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
     mirror.close()
 
 
+def _keep_freed_memory() -> None:
+    import ctypes
+
+    m_trim_threshold, m_mmap_threshold = -1, -3
+    try:
+        libc = ctypes.CDLL(None)
+        libc.mallopt(m_mmap_threshold, 32 << 20)  # glibc's largest on 64 bits
+        libc.mallopt(m_trim_threshold, _MALLOC_KEEP_BYTES)
+    except (OSError, AttributeError):
+        pass  # not glibc: its own allocator's habits
+
+
 class RenderWorker:
     """Owner side: start the worker, then ``render(snapshot, ops, T)`` → :class:`RgbdFrame`.
 
@@ -144,6 +162,8 @@ class RenderWorker:
             raise ValueError(f"renderer must be one of {', '.join(RENDERER_CHOICES)}, got {renderer!r}")
         self.camera = camera
         self.fallback: str | None = None
+        self._lock = threading.Lock()  # one exchange on the pipe at a time (camera loop, scene reset)
+        self._queued: list[float] = []
         fd, self._log_path = tempfile.mkstemp(prefix="sim-render-", suffix=".log")
         os.close(fd)
         self._proc = None
@@ -208,12 +228,33 @@ class RenderWorker:
         return f"render worker exited (status {self._proc.exitcode}){said}"
 
     def render(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0) -> RgbdFrame:
-        self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
-        return self._reply(timeout_s, "frame")
+        """The frame of ``snapshot`` (after the ``ops`` since the last request), waiting for it."""
+        with self._lock:
+            self._drain(timeout_s)
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            return self._reply(timeout_s, "frame")
+
+    def exchange(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0):
+        """Pipelined :meth:`render`: queue ``snapshot``'s frame and return the one queued before it, as
+        (its snapshot's ``time_s``, frame); None on the first call.  The worker renders the next frame
+        while the caller publishes this one."""
+        with self._lock:
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            self._queued.append(snapshot.time_s)
+            if len(self._queued) < 2:
+                return None
+            return self._queued.pop(0), self._reply(timeout_s, "frame")
+
+    def _drain(self, timeout_s: float) -> None:
+        while self._queued:  # frames of exchange() nobody will take any more
+            self._queued.pop(0)
+            self._reply(timeout_s, "frame")
 
     def reset(self, spec, timeout_s: float = 120.0) -> None:
-        self._conn.send(("reset", spec))
-        self._reply(timeout_s, "ok")
+        with self._lock:
+            self._drain(timeout_s)
+            self._conn.send(("reset", spec))
+            self._reply(timeout_s, "ok")
 
     def _stop_process(self) -> None:
         if self._proc is None:

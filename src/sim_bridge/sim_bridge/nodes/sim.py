@@ -213,14 +213,15 @@ class SimNode(Node):
                 snapshot = world.snapshot()
                 ops = world.ops[sent_ops:]
                 sent_ops = len(world.ops)
-            try:
-                frame = self.render.render(snapshot, ops, self.T_world_optical)
+            try:  # the worker renders this snapshot while the last one's frame is published
+                done = self.render.exchange(snapshot, ops, self.T_world_optical)
             except (RuntimeError, OSError, EOFError) as exc:
                 if not self._stop.is_set():
                     self.get_logger().error(f"camera: {exc}", throttle_duration_sec=5.0)
                     self._stop.wait(1.0)
                 continue
-            self._publish_frame(frame, round(snapshot.time_s * 1e9))
+            if done is not None:
+                self._publish_frame(done[1], round(done[0] * 1e9))
             next_t += period
             self._stop.wait(max(0.0, next_t - time.monotonic()))
             next_t = max(next_t, time.monotonic() - period)
