@@ -22,7 +22,7 @@ import pybullet as p
 
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError
-from sim_bridge.core.camera import RgbdFrame, look_at
+from sim_bridge.core.camera import RgbdFrame, look_at, noisy_depth
 from sim_bridge.core.contact_forces import apply_contact_forces
 from sim_bridge.core.render_worker import CameraSpec, RenderWorker
 from sim_bridge.core.scene_config import object_types
@@ -43,6 +43,8 @@ class CameraSettings:
     target: tuple[float, float, float] | None = None
     depth_noise_std_m: float = 0.0  # at 1 m, growing with depth squared
     depth_dropout: float = 0.0
+    segmentation: bool = True  # render the segmentation ids (ground truth) too
+    renderer: str = "auto"  # auto (OpenGL through EGL, else TinyRenderer), opengl or tiny
 
 
 @dataclass(frozen=True)
@@ -113,13 +115,15 @@ class SimCell:
               on_camera_error: Callable[[Exception], None] | None = None) -> None:
         """Start the physics loop and, with ``camera_period_s``, the render worker and the camera loop.
 
-        Raises ``RuntimeError`` when the render worker cannot start.
+        Raises ``RuntimeError`` when the render worker cannot start (``ValueError`` for an unknown renderer);
+        ``self.render.renderer`` / ``.summary`` / ``.fallback`` then say which renderer runs and why.
         """
         self._threads = [threading.Thread(target=self._physics_loop, args=(real_time_factor, clock_period_s,
                                                                            on_clock), name="sim-physics",
                                           daemon=True)]
         if camera_period_s is not None:
-            self.render = RenderWorker(self.spec, CameraSpec(self.intrinsics, self.T_world_optical))
+            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.camera.segmentation)
+            self.render = RenderWorker(self.spec, camera, renderer=self.camera.renderer)
             self._threads.append(threading.Thread(target=self._camera_loop, args=(camera_period_s, on_frame,
                                                                                   on_camera_error),
                                                   name="sim-camera", daemon=True))
@@ -159,28 +163,22 @@ class SimCell:
                 snapshot = world.snapshot()
                 ops = world.ops[sent_ops:]
                 sent_ops = len(world.ops)
-            try:
-                frame = self.render.render(snapshot, ops, self.T_world_optical)
+            try:  # the worker renders this snapshot while the last one's frame is published
+                done = self.render.exchange(snapshot, ops, self.T_world_optical)
             except (RuntimeError, OSError, EOFError) as exc:
                 if not self._stop.is_set():
                     on_error(exc)
                     self._stop.wait(1.0)
                 continue
-            on_frame(frame, snapshot.time_s)
+            if done is not None:
+                on_frame(done[1], done[0])
             next_t += period
             self._stop.wait(max(0.0, next_t - time.monotonic()))
             next_t = max(next_t, time.monotonic() - period)
 
     def noisy_depth(self, depth_m: np.ndarray) -> np.ndarray:
         """Depth with the configured noise and dropout (NaN: no return)."""
-        depth = depth_m.copy()
-        sigma = float(self.camera.depth_noise_std_m)
-        if sigma > 0:
-            depth += self._rng.standard_normal(depth.shape).astype(np.float32) * sigma * depth * depth
-        dropout = float(self.camera.depth_dropout)
-        if dropout > 0:
-            depth[self._rng.random(depth.shape) < dropout] = np.nan
-        return depth
+        return noisy_depth(depth_m, self._rng, self.camera.depth_noise_std_m, self.camera.depth_dropout)
 
     def stop(self) -> None:
         """Stop the loops and the render worker (the world stays, for the drivers to close first)."""

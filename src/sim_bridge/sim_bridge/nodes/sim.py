@@ -1,19 +1,18 @@
 """sim_node: the pybullet stand-in of a robot cell, with the ROS interface of the real one.
 
-What a real cell gives the graph — RGB-D in the RealSense topic layout, camera info, joint
-states, ``follow_joint_trajectory`` actions per controller group, e-stop — comes from the same
-code paths as the real drivers (``hand_controller.driver_interface``); what only a simulator can
-give (instance segmentation, object poses, scene services, applying forces) is under ``sim/``
-and ``~/`` names, so it is never mistaken for something a robot provides.
+What a real cell gives the graph — RGB-D in the RealSense topic layout, camera info, joint states,
+``follow_joint_trajectory`` actions per controller group, e-stop — comes from the real drivers' code paths
+(``hand_controller.driver_interface``); what only a simulator can give (instance segmentation, object poses,
+scene services, applying forces) is under ``sim/`` and ``~/`` names, never mistaken for what a robot provides.
 
-The executor serves ROS callbacks; the physics and camera loops of ``sim_bridge.core.cell`` publish
-``/clock`` and the camera topics.  Camera extrinsics are on ``/tf_static`` (``world`` → ``base_link`` →
-``camera_color_optical_frame``).
+The executor serves ROS callbacks; the loops of ``sim_bridge.core.cell`` publish ``/clock`` and the camera
+topics (extrinsics on ``/tf_static``: ``world`` → ``base_link`` → ``camera_color_optical_frame``).
 """
 
 from __future__ import annotations
 
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image
 from tf2_msgs.msg import TFMessage
@@ -77,8 +76,11 @@ class SimNode(Node):
             self.cell.start(real_time_factor=float(p["real_time_factor"]), on_clock=self._on_clock,
                             clock_period_s=1.0 / max(float(p["clock_rate_hz"]), 1e-3), camera_period_s=camera_period_s,
                             on_frame=self._on_frame, on_camera_error=self._on_camera_error)
-        except RuntimeError as exc:  # the render worker did not start
+        except (RuntimeError, ValueError) as exc:  # the render worker did not start
             raise NodeStartError(str(exc)) from None
+        if (render := self.cell.render) is not None:  # which renderer runs: logged and read back as the parameter
+            (self.get_logger().warning if render.fallback else self.get_logger().info)(render.summary)
+            self.set_parameters([Parameter("renderer", value=render.renderer)])
         spec = self.cell.spec
         self.get_logger().info(f"robot {spec.robot} in scene {spec.scene} (seed {spec.seed}); "
                                f"controllers: {', '.join(world.robot.groups)}")

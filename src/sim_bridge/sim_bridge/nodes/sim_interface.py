@@ -17,6 +17,7 @@ INTERFACE = NodeInterface(
         Param("robot_base_xyz", [0.0], "robot base position in the world [m]; one element = the robot's default"),
         Param("robot_base_rpy", [0.0], "robot base roll, pitch, yaw [rad]; one element = the robot's default"),
         Param("camera_enabled", True, "render and publish the RGB-D camera"),
+        Param("renderer", "auto", "camera: auto (OpenGL via EGL, else tiny), opengl or tiny; reads back the one used"),
         Param("camera_width", 640, "image width [px]"),
         Param("camera_height", 480, "image height [px]"),
         Param("camera_rate_hz", 10.0, "frame rate target [Hz] (rendering bounds it: ~7 Hz at 640x480 here)"),
