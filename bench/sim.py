@@ -11,7 +11,9 @@ one.  The renderer each node reports (its ``renderer`` parameter) is checked.
                         [--resolutions 640x480 320x240] [--renderers tiny opengl]
 
 Prints one line per (robot, scene, resolution) with the renderers side by side and the ratio of
-their RGB-D rates (OpenGL / TinyRenderer), then one JSON line last.
+their RGB-D rates (OpenGL / TinyRenderer), then one JSON line last.  Each renderer's CPU time per
+frame (the render worker's, from /proc) comes with it: on a machine shared with other work the
+rates follow the load, the CPU cost per frame much less.
 """
 
 from __future__ import annotations
@@ -26,6 +28,22 @@ import threading
 import time
 
 import numpy as np
+
+
+def cpu_seconds(pid: int) -> dict[int, float]:
+    """CPU time (user + system, s) of a process and each of its descendants, from /proc (Linux)."""
+    ticks = os.sysconf("SC_CLK_TCK")
+    out, todo = {}, [pid]
+    while todo:
+        p = todo.pop()
+        try:
+            fields = open(f"/proc/{p}/stat").read().rsplit(")", 1)[1].split()  # noqa: SIM115
+            out[p] = (int(fields[11]) + int(fields[12])) / ticks
+            for task in os.listdir(f"/proc/{p}/task"):
+                todo += [int(c) for c in open(f"/proc/{p}/task/{task}/children").read().split()]  # noqa: SIM115
+        except (OSError, ValueError, IndexError):
+            continue
+    return out
 
 
 def measure(robot: str, scene: str, width: int, height: int, renderer: str, seconds: float, env: dict) -> dict:
@@ -65,15 +83,12 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
     spin = threading.Thread(target=executor.spin, daemon=True)
     spin.start()
     stamps: dict[str, list[float]] = {"color": [], "depth": [], "joint_states": []}
-    node.create_subscription(
-        Image, "camera/color/image_raw", lambda m: stamps["color"].append(time.monotonic()), SENSOR_DATA
-    )
-    node.create_subscription(
-        Image,
-        "camera/aligned_depth_to_color/image_raw",
-        lambda m: stamps["depth"].append(time.monotonic()),
-        SENSOR_DATA,
-    )
+    # Images are only counted: taken serialized (raw), so that deserialising megabytes per frame does not
+    # keep this process's executor from the joint states.
+    for key, topic in (("color", "camera/color/image_raw"), ("depth", "camera/aligned_depth_to_color/image_raw")):
+        node.create_subscription(
+            Image, topic, lambda m, key=key: stamps[key].append(time.monotonic()), SENSOR_DATA, raw=True
+        )
     node.create_subscription(JointState, "joint_states", lambda m: stamps["joint_states"].append(time.monotonic()), 10)
     description = load_robot(robot)
     arm = next(iter(description.groups))
@@ -107,9 +122,14 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
         client.send_goal_async(goal)
         for v in stamps.values():
             v.clear()
+        cpu0 = cpu_seconds(proc.pid)
         start = time.monotonic()
         time.sleep(seconds)
         rates = {k: sum(1 for t in v if t >= start) / seconds for k, v in stamps.items()}
+        cpu1 = cpu_seconds(proc.pid)
+        used = {p: cpu1[p] - cpu0.get(p, 0.0) for p in cpu1}
+        node_cpu = used.pop(proc.pid, 0.0)
+        frames = max(rates["color"] * seconds, 1.0)
     finally:
         executor.shutdown(timeout_sec=2.0)
         spin.join(timeout=5)
@@ -128,6 +148,8 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
         "color_hz": rates["color"],
         "depth_hz": rates["depth"],
         "joint_states_hz": rates["joint_states"],
+        "node_cpu_percent": 100.0 * node_cpu / seconds,
+        "render_cpu_ms_per_frame": 1e3 * sum(used.values()) / frames,  # the render worker (the node's children)
         "startup_s": startup_s,
     }
 
@@ -164,18 +186,27 @@ def main() -> int:
                 by = {r: measure(robot, scene, w, h, r, args.seconds, env) for r in args.renderers}
                 rows.extend(by.values())
                 cells = "  ".join(
-                    f"{r} {row['color_hz']:5.1f}/{row['depth_hz']:5.1f} Hz (joints {row['joint_states_hz']:5.1f} Hz)"
+                    f"{r} {row['color_hz']:5.1f}/{row['depth_hz']:5.1f} Hz (joints {row['joint_states_hz']:5.1f} Hz, "
+                    f"render CPU {row['render_cpu_ms_per_frame']:4.0f} ms/frame)"
                     for r, row in by.items()
                 )
                 pair = {"robot": robot, "scene": scene, "resolution": res}
                 if {"tiny", "opengl"} <= by.keys():
                     rate = {r: min(by[r]["color_hz"], by[r]["depth_hz"]) for r in ("tiny", "opengl")}
                     pair["ratio"] = rate["opengl"] / rate["tiny"] if rate["tiny"] > 0 else float("inf")
-                    cells += f"  ratio {pair['ratio']:.2f}x"
+                    cpu = {r: by[r]["render_cpu_ms_per_frame"] for r in ("tiny", "opengl")}
+                    pair["cpu_ratio"] = cpu["tiny"] / cpu["opengl"] if cpu["opengl"] > 0 else float("inf")
+                    cells += f"  ratio {pair['ratio']:.2f}x (CPU per frame {pair['cpu_ratio']:.2f}x)"
                 pairs.append(pair)
                 print(f"{robot:<14} {scene:<10} {res:>8}  colour/depth: {cells}", flush=True)
     lock.close()
-    print(json.dumps({"bench": "sim", "cpu_cores": os.cpu_count(), "results": rows, "ratios": pairs}))
+    load = os.getloadavg()[0]
+    print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores", flush=True)
+    print(
+        json.dumps(
+            {"bench": "sim", "cpu_cores": os.cpu_count(), "load_avg_1min": load, "results": rows, "ratios": pairs}
+        )
+    )
     return 0
 
 
