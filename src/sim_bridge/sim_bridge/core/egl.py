@@ -5,7 +5,7 @@ pybullet ships an EGL plugin (the ``eglRenderer`` extension in its wheel).  Load
 ``ER_BULLET_HARDWARE_OPENGL``; without a GPU, EGL runs on llvmpipe, Mesa's multi-threaded
 software rasteriser (Debian: ``libegl1``, ``libegl-mesa0``, ``libgl1-mesa-dri``).
 
-Two things the plugin does not let a caller choose, handled here:
+Things the plugin does not let a caller choose, handled here:
 
 - When EGL cannot start (no ``libEGL``, no EGL device), the plugin calls ``exit()``: a process
   that tries it may die.  Callers that must survive try it in a separate process
@@ -106,6 +106,9 @@ def connect(log_path: str | os.PathLike | None = None) -> tuple[int, GlInfo]:
 
     path = plugin_path()
     os.environ.setdefault("LP_NUM_THREADS", str(default_llvmpipe_threads()))
+    # The plugin takes EGL's first config, on Mesa one with a 10-bit colour buffer; reading 8-bit pixels
+    # back from it converts each one (~7 % of a frame).  Mesa's driconf option hides such configs.
+    os.environ.setdefault("allow_rgb10_configs", "false")
     start = _size(log_path)
     client = p.connect(p.DIRECT)
     with redirect_stdio(log_path):
