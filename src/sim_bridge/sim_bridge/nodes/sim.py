@@ -53,7 +53,7 @@ INTERFACE = NodeInterface(
         Param("renderer", "auto", "camera: auto (OpenGL via EGL, else tiny), opengl or tiny; reads back the one used"),
         Param("camera_width", 640, "image width [px]"),
         Param("camera_height", 480, "image height [px]"),
-        Param("camera_rate_hz", 10.0, "frame rate target [Hz] (rendering bounds it: ~7 Hz at 640x480 here)"),
+        Param("camera_rate_hz", 10.0, "frame rate target [Hz]; rendering bounds it (bench/sim.py: 7-14 Hz at 640x480)"),
         Param("camera_fov_deg", 0.0, "vertical field of view [deg]; 0 = the scene's view"),
         Param("camera_eye", [0.0], "camera position in the world [m]; one element = the scene's view"),
         Param("camera_target", [0.0], "point the camera looks at [m]; one element = the scene's view"),
