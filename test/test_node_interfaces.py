@@ -16,6 +16,8 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata as md
+import itertools
+import os
 import re
 
 import pytest
@@ -147,13 +149,16 @@ def node_params():
             for ep in eps if hasattr(importlib.import_module(ep.module), "INTERFACE")]
 
 
+_LAUNCHES = itertools.count()
+
+
 @pytest.mark.parametrize("ep", node_params())
 def test_live_interface_is_the_declared_interface(ep, ros, launch):
     interface = importlib.import_module(ep.module).INTERFACE
-    node = interface.node_name
-    ros.wait_until(lambda: node not in {n for n, _ in ros.node.get_node_names_and_namespaces()},
-                   20, f"the earlier {node} node to leave the graph")
-    proc = launch(ep.name, params=PARAMS.get(ep.name))
+    # A name of its own: a node of the default name from an earlier test can stay in the DDS graph until its
+    # participant's lease runs out (20 s when its goodbye was lost).
+    node = f"{interface.node_name}_{os.getpid()}_{next(_LAUNCHES)}"
+    proc = launch(ep.name, params=PARAMS.get(ep.name), node_name=node)
     ros.wait_for_node(node, timeout=60)
     absent = ABSENT.get(ep.name, set())
     declared = {"publications": interface.publications, "subscriptions": interface.subscriptions,
