@@ -35,8 +35,8 @@ print("err line", file=sys.stderr, flush=True)
 """
 SLEEPER = """
 import time
-print("ready", flush=True)
-try:
+try:  # the line counts as started: a SIGINT may follow at once, so it is printed inside the handler's reach
+    print("ready", flush=True)
     while True:
         time.sleep(1)
 except KeyboardInterrupt:
@@ -72,8 +72,8 @@ except KeyboardInterrupt:
 LEAVER = """
 import subprocess, time
 helper = subprocess.Popen(["sleep", "300"])
-print(f"ready {helper.pid}", flush=True)
 try:
+    print(f"ready {helper.pid}", flush=True)
     while True:
         time.sleep(1)
 except KeyboardInterrupt:
