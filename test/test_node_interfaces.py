@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata as md
-import itertools
-import os
 import re
 
 import pytest
+
+from contact_common.testing import unique_node_name
 
 pytestmark = pytest.mark.dds
 
@@ -149,15 +149,12 @@ def node_params():
             for ep in eps if hasattr(importlib.import_module(ep.module), "INTERFACE")]
 
 
-_LAUNCHES = itertools.count()
-
-
 @pytest.mark.parametrize("ep", node_params())
 def test_live_interface_is_the_declared_interface(ep, ros, launch):
     interface = importlib.import_module(ep.module).INTERFACE
     # A name of its own: a node of the default name from an earlier test can stay in the DDS graph until its
     # participant's lease runs out (20 s when its goodbye was lost).
-    node = f"{interface.node_name}_{os.getpid()}_{next(_LAUNCHES)}"
+    node = unique_node_name(interface.node_name)
     proc = launch(ep.name, params=PARAMS.get(ep.name), node_name=node)
     ros.wait_for_node(node, timeout=60)
     absent = ABSENT.get(ep.name, set())

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import importlib
 import importlib.metadata as md
-import itertools
 import os
 import pkgutil
 import signal
@@ -20,6 +19,8 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
+
+from contact_common.testing import unique_node_name
 
 ROOT = Path(__file__).resolve().parents[1]
 PY_PACKAGES = ["contact_common", "contact_perception", "contact_planner", "contact_net", "hand_controller",
@@ -88,9 +89,6 @@ def test_help(ep):
     assert "Traceback" not in result.stderr
 
 
-_LAUNCHES = itertools.count()
-
-
 @pytest.mark.dds
 @pytest.mark.parametrize("ep", node_scripts(), ids=lambda ep: ep.name)
 def test_node_starts_and_stops_cleanly(ep, ros, launch):
@@ -99,7 +97,7 @@ def test_node_starts_and_stops_cleanly(ep, ros, launch):
     # A name of its own: a node of the default name from an earlier test can stay in the DDS graph
     # until its participant's lease runs out (20 s when its goodbye was lost), and seeing that one
     # would send SIGINT before this process has even installed its handlers.
-    name = f"{interface.node_name}_{os.getpid()}_{next(_LAUNCHES)}"
+    name = unique_node_name(interface.node_name)
     proc = launch(ep.name, node_name=name)
     ros.wait_for_node(name, timeout=20)
     proc.send(signal.SIGINT)

@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import itertools
 import os
 import shlex
 import signal
@@ -410,18 +411,19 @@ class RosHarness:
             if not client.wait_for_service(timeout_sec=timeout):
                 self.check()
                 raise TimeoutError(f"service {name} not available after {timeout:.1f} s")
-            future = client.call_async(request)
-            done = threading.Event()
-            future.add_done_callback(lambda _f: done.set())
-            deadline = time.monotonic() + timeout
-            while not done.wait(min(0.1, max(deadline - time.monotonic(), 0.0))):
-                self.check()
-                if time.monotonic() >= deadline:
-                    raise TimeoutError(f"service {name} did not answer within {timeout:.1f} s")
-            return future.result()
+            return self._wait_task(client.call_async(request), timeout, f"service {name} did not answer")
         finally:
             if self.died is None:
                 self.destroy(client)
+
+
+_NODE_NAMES = itertools.count()
+
+
+def unique_node_name(base: str) -> str:
+    """``base`` made unique to this process and call: a node of the plain name from an earlier test can stay in
+    the DDS graph until its participant's lease runs out (20 s when its goodbye was lost)."""
+    return f"{base}_{os.getpid()}_{next(_NODE_NAMES)}"
 
 
 def wait_until(predicate: Callable[[], bool], timeout: float, what: str, poll_s: float = 0.02,
