@@ -24,7 +24,7 @@ with up to 4 contacts and the same program:
 
 - ``network``: the predictor as shipped (``selection="wrench"``): per proposal, the greedy wrench-aware choice
   among ``NMSConfig.candidates`` (24) points spread over the hottest decile of its heatmap
-  (``contact_net.core.network.predictor.select_candidates`` and ``greedy_contacts``);
+  (``contact_net.core.network.predictor.select_candidates`` and ``contact_geometry.wrench.greedy_contacts``);
 - ``network_nms``: the network's 4 hottest NMS peaks (``selection="nms"``, the original's selection);
 - ``random_candidates``: the greedy choice among as many uniformly random points of the same region
   (``selection="random"``; the heatmap only orders them): what the heatmap contributes to the choice;

@@ -20,7 +20,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parents[1]
 PY_PACKAGES = ["contact_common", "contact_perception", "contact_planner", "contact_net", "hand_controller",
-               "sim_bridge", "contact_description"]
+               "sim_bridge", "contact_description", "contact_geometry"]
 
 # ROS packages: imported under their own name.
 ROS = {"rclpy", "rcl_interfaces", "builtin_interfaces", "action_msgs", "std_msgs", "std_srvs", "geometry_msgs",

@@ -24,7 +24,7 @@ from contact_common.testing import unique_node_name
 
 ROOT = Path(__file__).resolve().parents[1]
 PY_PACKAGES = ["contact_common", "contact_perception", "contact_planner", "contact_net", "hand_controller",
-               "sim_bridge", "contact_description"]
+               "sim_bridge", "contact_description", "contact_geometry"]
 
 
 def console_scripts() -> list[md.EntryPoint]:

@@ -19,7 +19,7 @@ ROOT = Path(__file__).resolve().parents[1]
 README = ROOT / "README.md"
 BEGIN, END = "<!-- nodes:begin -->", "<!-- nodes:end -->"
 PACKAGES = ("contact_common", "contact_perception", "contact_planner", "contact_net", "hand_controller", "sim_bridge",
-            "contact_description")
+            "contact_description", "contact_geometry")
 
 
 def interfaces():

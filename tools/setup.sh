@@ -19,7 +19,7 @@ set -euo pipefail
 ROOT="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 VENV="$ROOT/.venv"
 STAMPS="$VENV/.stamps"
-PY_PACKAGES=(contact_common contact_perception contact_planner contact_net hand_controller sim_bridge contact_description)
+PY_PACKAGES=(contact_common contact_geometry contact_perception contact_planner contact_net hand_controller sim_bridge contact_description)
 
 log() { printf '\033[1m[setup]\033[0m %s\n' "$*"; }
 die() { printf '[setup] error: %s\n' "$*" >&2; exit 1; }

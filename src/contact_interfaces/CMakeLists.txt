@@ -7,6 +7,8 @@ find_package(builtin_interfaces REQUIRED)
 find_package(std_msgs REQUIRED)
 find_package(geometry_msgs REQUIRED)
 find_package(sensor_msgs REQUIRED)
+find_package(trajectory_msgs REQUIRED)
+find_package(action_msgs REQUIRED)
 
 # Every interface file of the package; later stages append theirs here.
 set(interface_files
@@ -17,6 +19,10 @@ set(interface_files
   "srv/SegmentObjects.srv"
   # planning (contact_planner)
   "srv/PlanObjectTrajectory.srv"
+  # task level (contact_planner: decomposer; task runner)
+  "msg/SubTask.msg"
+  "srv/DecomposeTask.srv"
+  "action/ExecuteTask.action"
   # simulation (sim_bridge): ground truth and scene services
   "msg/ObjectState.msg"
   "msg/SegmentationEntry.msg"
@@ -32,11 +38,14 @@ set(interface_files
   # contact network (contact_net)
   "msg/ContactHeatmap.msg"
   "srv/PredictContacts.srv"
+  # hand control (hand_controller: grasp refinement and execution)
+  "srv/RefineGrasp.srv"
+  "action/ExecuteGrasp.action"
 )
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   ${interface_files}
-  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs
+  DEPENDENCIES builtin_interfaces std_msgs geometry_msgs sensor_msgs trajectory_msgs
 )
 
 ament_export_dependencies(rosidl_default_runtime)

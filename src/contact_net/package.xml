@@ -14,6 +14,7 @@
   <exec_depend>contact_interfaces</exec_depend>
   <exec_depend>contact_common</exec_depend>
   <exec_depend>contact_description</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-torch</exec_depend>
@@ -23,7 +24,7 @@
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-open3d</exec_depend>
-  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet, trimesh, manifold3d, coacd, ray, safetensors, cvxpy, threadpoolctl -->
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet, trimesh, manifold3d, coacd, ray, safetensors, threadpoolctl -->
 
   <test_depend>python3-pytest</test_depend>
 

@@ -7,15 +7,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from contact_geometry.wrench import FrictionConeProgram, contact_frames, grasp_matrix
 from contact_net.core.network.baseline import antipodal_partner, baseline_residual, geometric_contacts
-from contact_net.core.network.predictor import (
-    ContactQuery,
-    FrictionConeProgram,
-    NMSConfig,
-    contact_frames,
-    grasp_matrix,
-    select_contacts,
-)
+from contact_net.core.network.predictor import ContactQuery, NMSConfig, select_contacts
 from contact_net.core.synthesis.synthetic import box_cloud
 
 

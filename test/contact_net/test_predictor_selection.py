@@ -8,16 +8,18 @@ import numpy as np
 import pytest
 import torch
 
-from contact_net.core.example import physics_vector, wrench_from_motion
-from contact_net.core.network.predictor import (
-    ContactPredictor,
-    ContactQuery,
+from contact_geometry.wrench import (
     FrictionConeProgram,
-    NMSConfig,
     greedy_contacts,
     pyramid_generators,
     pyramid_residual,
     pyramid_solution,
+)
+from contact_net.core.example import physics_vector, wrench_from_motion
+from contact_net.core.network.predictor import (
+    ContactPredictor,
+    ContactQuery,
+    NMSConfig,
     rigid_reference,
     select_contacts,
 )

@@ -19,10 +19,10 @@ from pathlib import Path
 
 import dynamixel_sdk as sdk
 import pytest
-from contact_description.paths import urdf_path
 from hypothesis import given
 from hypothesis import strategies as st
 
+from contact_description.paths import urdf_path
 from hand_controller.drivers.dynamixel_hand import (
     RAD_PER_TICK,
     DynamixelHand,

@@ -28,6 +28,10 @@ int32 MODEL_UNAVAILABLE = 102    # a detector's weights are not at the configure
 # 200-299 planning
 int32 START_IN_COLLISION = 201   # the start pose collides (not repaired: the caller's state is wrong)
 int32 WAYPOINT_UNREACHABLE = 202 # no valid pose near a waypoint, or no path to it within the budget
+int32 TASK_NOT_UNDERSTOOD = 210  # the decomposer cannot parse the instruction (the message lists what it understands)
+int32 UNKNOWN_TASK_OBJECT = 211  # the instruction names an object that was not perceived
+int32 LLM_UNAVAILABLE = 212      # the language-model endpoint did not answer (dead, timeout, HTTP error)
+int32 LLM_INVALID_ANSWER = 213   # every attempt's answer failed validation (schema or semantics), or was refused
 
 # 300-399 contact synthesis (contact_net)
 int32 UNKNOWN_HAND = 301         # no hand cloud of that name (contact_net.core.hands, or the node's hand_cloud_dir)
@@ -37,6 +41,13 @@ int32 CHECKPOINT_UNAVAILABLE = 302  # no usable network checkpoint (missing, unr
 int32 TRAJECTORY_REJECTED = 401  # outside joint position/velocity limits, unknown joints, bad timing
 int32 ESTOP_ACTIVE = 402         # the driver is e-stopped; call ~/enable first
 int32 HARDWARE_FAULT = 403       # the bus or controller reported an error / disconnect
+int32 NO_FEASIBLE_GRASP = 410    # grasp refinement found no hand pose realising the wrench within its bounds
+int32 INVALID_CONTACTS = 411     # contacts off the object surface, too many for the hand, or inconsistent forces
+int32 ARM_UNREACHABLE = 420      # no arm configuration reaches the palm pose within tolerance (every seed tried)
+int32 TRAJECTORY_INFEASIBLE = 421  # the arm cannot follow the object trajectory (the message names the waypoint)
+int32 IN_COLLISION = 422         # the arm or hand would collide with the scene at a required configuration
+int32 EXECUTION_FAILED = 423     # a driver rejected or aborted a trajectory during execution
+int32 STAGE_FAILED = 430         # a task stage failed or timed out (the message names the stage and its error)
 
 # 500-599 simulation
 int32 UNKNOWN_OBJECT = 501       # no scene object of that name

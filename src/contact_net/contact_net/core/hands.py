@@ -36,11 +36,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from contact_description.paths import robots_dir
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from contact_description import assembly
+from contact_description.paths import robots_dir
 from contact_net.core import surface
 
 CLOUD_POINTS = 2048

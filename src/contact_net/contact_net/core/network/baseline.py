@@ -4,7 +4,7 @@ No learning: for a rigid target motion, push where the surface moves into itself
 aligned with that point's own target displacement), and hold the object with the point antipodal to it (normal
 opposite, chord along the pushing direction); repeat with the next pusher farther than ``min_separation`` from
 the contacts so far, up to ``max_contacts``. The forces at these contacts come from the same friction-cone
-program as the network's (:class:`~contact_net.core.network.predictor.FrictionConeProgram`), so the two are compared on
+program as the network's (:class:`~contact_geometry.wrench.FrictionConeProgram`), so the two are compared on
 equal terms by their wrench residual.
 """
 
@@ -12,12 +12,12 @@ from __future__ import annotations
 
 import numpy as np
 
+from contact_geometry.wrench import FrictionConeProgram
 from contact_net.core.example import wrench_from_motion
 from contact_net.core.network.predictor import (
     DEFAULT_FRICTION,
     ContactPredictor,
     ContactQuery,
-    FrictionConeProgram,
     rigid_reference,
 )
 

@@ -1,0 +1,19 @@
+<?xml version="1.0"?>
+<?xml-model href="http://download.ros.org/schema/package_format3.xsd" schematypens="http://www.w3.org/2001/XMLSchema"?>
+<package format="3">
+  <name>contact_geometry</name>
+  <version>0.1.0</version>
+  <description>The ROS-free math layer every package uses: contact wrenches, friction cones and the contact-force program (wrench).</description>
+  <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
+  <license>Apache-2.0</license>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): cvxpy -->
+
+  <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+
+  <test_depend>python3-pytest</test_depend>
+
+  <export>
+    <build_type>ament_python</build_type>
+  </export>
+</package>
