@@ -1,0 +1,249 @@
+"""The scene a backend sees: the perceived objects with id, label, pose, box and parts, the table and the
+workspace, all in the robot base frame ([m]; REP 103: x forward, y left, z up).
+
+Objects come as :class:`Perceived` (what an ``ObjectCloud`` carries: id, label, pose of the principal-axes frame
+at the centroid, box extent along those axes, the points).  A label that names a part (``door``, ``drawer``,
+``handle``, ``body``) together with an object's words ("microwave door", "the handle of the fridge door") is
+attached to that object as a part; a bare part label ("door") goes to the object whose box is nearest.  The table
+is the perceived "table" if there is one, else estimated from where most objects stand.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy.spatial.transform import Rotation
+
+from contact_planner.core.task.lexicon import PART_WORDS, name_words
+
+CLOTH_WORDS = {"cloth", "tshirt"}
+ROPE_WORDS = {"rope"}
+PLASTICINE_WORDS = {"plasticine"}
+TABLE_WORDS = {"table"}
+
+
+@dataclass(frozen=True)
+class Perceived:
+    """One perceived object or part: pose ``[x, y, z, qx, qy, qz, qw]`` of its box frame, box ``size`` [m]."""
+
+    id: str
+    label: str
+    pose: np.ndarray
+    size: np.ndarray
+    points: np.ndarray | None = None  # (N, 3) [m], optional
+    score: float = 1.0
+
+
+@dataclass
+class SceneObject:
+    """A perceived object (or part) with its words and, for an object, its parts by kind."""
+
+    id: str
+    label: str
+    words: list[str]
+    pose: np.ndarray
+    size: np.ndarray
+    points: np.ndarray | None = None
+    kind: str = ""  # a part's kind (door, drawer, handle, body); empty for an object
+    of_door: bool = False  # a handle on a door
+    parts: dict[str, list[SceneObject]] = field(default_factory=dict)
+    virtual: bool = False  # an object known only through its parts
+
+    @property
+    def position(self) -> np.ndarray:
+        return self.pose[:3]
+
+    @property
+    def rotation(self) -> Rotation:
+        return Rotation.from_quat(self.pose[3:])
+
+    @property
+    def half_extent(self) -> np.ndarray:
+        """Half extents [m] of the box's axis-aligned bounds in the base frame."""
+        return np.abs(self.rotation.as_matrix()) @ (self.size / 2.0)
+
+    @property
+    def bottom(self) -> float:
+        return float(self.position[2] - self.half_extent[2])
+
+    @property
+    def top(self) -> float:
+        return float(self.position[2] + self.half_extent[2])
+
+    @property
+    def object_type(self) -> str:
+        words = set(self.words)
+        if words & CLOTH_WORDS:
+            return "cloth"
+        if words & ROPE_WORDS:
+            return "rope"
+        if words & PLASTICINE_WORDS:
+            return "plasticine"
+        if self.kind in ("door", "drawer"):
+            return "articulated"
+        return "rigid"
+
+    def part(self, kind: str) -> SceneObject | None:
+        found = self.parts.get(kind, [])
+        if kind == "handle":  # the door's handle first (the one that opens something)
+            found = sorted(found, key=lambda p: not p.of_door)
+        return found[0] if found else None
+
+    def contains(self, point: np.ndarray, margin: float = 0.0) -> bool:
+        """Whether ``point`` [m] lies in this box (grown by ``margin``)."""
+        local = self.rotation.inv().apply(np.asarray(point, dtype=float) - self.position)
+        return bool(np.all(np.abs(local) <= self.size / 2.0 + margin))
+
+    def box_distance(self, point: np.ndarray) -> float:
+        """Distance [m] of ``point`` from this box (0 inside)."""
+        local = self.rotation.inv().apply(np.asarray(point, dtype=float) - self.position)
+        return float(np.linalg.norm(np.maximum(np.abs(local) - self.size / 2.0, 0.0)))
+
+    def describe(self) -> str:
+        return f"{self.label} (id {self.id})"
+
+
+@dataclass(frozen=True)
+class Table:
+    """The support surface: its height [m] and its region ``[xmin, ymin, xmax, ymax]`` [m]; ``object_id`` if
+    perceived."""
+
+    height: float
+    region: np.ndarray
+    object_id: str = ""
+    estimated: bool = True
+
+
+@dataclass(frozen=True)
+class Workspace:
+    lo: np.ndarray
+    hi: np.ndarray
+
+    def contains(self, point: np.ndarray, tol: float = 1e-6) -> bool:
+        p = np.asarray(point, dtype=float)
+        return bool(np.all(p >= self.lo - tol) and np.all(p <= self.hi + tol))
+
+
+def _part_kind(words: list[str]) -> str:
+    present = set(words) & PART_WORDS
+    for kind in ("handle", "door", "drawer", "body"):
+        if kind in present:
+            return kind
+    return ""
+
+
+class Scene:
+    """The objects (parts attached), the table and the workspace of one request."""
+
+    def __init__(self, perceived: list[Perceived], *, workspace_margin_m: float = 0.35,
+                 workspace_height_m: float = 0.6):
+        ids = [p.id for p in perceived]
+        if len(set(ids)) != len(ids):
+            raise ValueError("object ids are not unique: " + ", ".join(sorted({i for i in ids if ids.count(i) > 1})))
+        self.objects: list[SceneObject] = []
+        self.by_id: dict[str, SceneObject] = {}
+        parts: list[SceneObject] = []
+        for p in perceived:
+            words = name_words(p.label)
+            pose = np.asarray(p.pose, dtype=float).reshape(7)
+            pose[3:] /= np.linalg.norm(pose[3:])
+            obj = SceneObject(p.id, p.label, words, pose, np.abs(np.asarray(p.size, dtype=float).reshape(3)),
+                              None if p.points is None else np.asarray(p.points, dtype=float).reshape(-1, 3),
+                              kind=_part_kind(words))
+            obj.of_door = obj.kind == "handle" and "door" in words
+            self.by_id[obj.id] = obj
+            (parts if obj.kind else self.objects).append(obj)
+        for part in parts:
+            self._attach(part)
+        self.table = self._table()
+        self.workspace = self._workspace(workspace_margin_m, workspace_height_m)
+
+    def _attach(self, part: SceneObject) -> None:
+        owner_words = [w for w in part.words if w not in PART_WORDS]
+        owner = None
+        if owner_words:
+            scored = [(len(set(owner_words) & set(o.words)), o) for o in self.objects]
+            best = max((s for s, _ in scored), default=0)
+            matches = [o for s, o in scored if s == best and s > 0]
+            if matches:
+                owner = min(matches, key=lambda o: o.box_distance(part.position))
+            else:  # known only through its parts: an object of its own, with this part's box until a body comes
+                owner = SceneObject(part.id, " ".join(owner_words), owner_words, part.pose.copy(), part.size.copy(),
+                                    virtual=True)
+                self.objects.append(owner)
+        elif self.objects:
+            owner = min(self.objects, key=lambda o: o.box_distance(part.position))
+        if owner is None:
+            self.objects.append(part)
+            return
+        owner.parts.setdefault(part.kind, []).append(part)
+        if part.kind == "body" and owner.virtual:  # the body's box is the object's box
+            owner.pose, owner.size = part.pose.copy(), part.size.copy()
+            owner.id = part.id
+
+    def body(self, obj: SceneObject) -> SceneObject:
+        """The object's body (its ``body`` part where perceived, else the object)."""
+        return obj.part("body") or obj
+
+    def _table(self) -> Table:
+        tables = [o for o in self.objects if set(o.words) & TABLE_WORDS]
+        if tables:
+            t = max(tables, key=lambda o: o.size.prod())
+            lo, hi = t.position[:2] - t.half_extent[:2], t.position[:2] + t.half_extent[:2]
+            return Table(t.top, np.r_[lo, hi], t.id, estimated=False)
+        standing = [o for o in self.objects if o.object_type != "articulated"]
+        if not standing:
+            return Table(0.0, np.array([-0.5, -0.5, 0.5, 0.5]))
+        bottoms = np.array([o.bottom for o in standing])
+        support = np.array([np.sum(np.abs(bottoms - b) <= 0.02) for b in bottoms])
+        # the most objects stand there; among equals the highest surface
+        best = max(range(len(bottoms)), key=lambda i: (support[i], bottoms[i]))
+        on = [o for o, b in zip(standing, bottoms) if abs(b - bottoms[best]) <= 0.02]
+        height = float(np.median([o.bottom for o in on]))
+        lo = np.min([o.position[:2] - o.half_extent[:2] for o in on], axis=0) - 0.1
+        hi = np.max([o.position[:2] + o.half_extent[:2] for o in on], axis=0) + 0.1
+        return Table(height, np.r_[lo, hi])
+
+    def _workspace(self, margin: float, height: float) -> Workspace:
+        los = [o.position - o.half_extent for o in self.by_id.values()]
+        his = [o.position + o.half_extent for o in self.by_id.values()]
+        los.append(np.r_[self.table.region[:2], self.table.height])
+        his.append(np.r_[self.table.region[2:], self.table.height])
+        lo, hi = np.min(los, axis=0), np.max(his, axis=0)
+        return Workspace(np.r_[lo[:2] - margin, lo[2] - 0.05], np.r_[hi[:2] + margin, hi[2] + height])
+
+    def objects_on_table(self) -> list[SceneObject]:
+        return [o for o in self.objects if abs(o.bottom - self.table.height) <= 0.03]
+
+    def summary(self) -> dict:
+        """The scene as plain data (what a language model is shown): objects with geometry, table, workspace."""
+        from contact_planner.core.task.articulation import door_hinge
+
+        def r(v):
+            return [round(float(x), 4) for x in v]
+
+        def entry(o: SceneObject) -> dict:
+            d = {"id": o.id, "label": o.label, "type": o.object_type, "position": r(o.position),
+                 "orientation_xyzw": r(o.pose[3:]), "box_size": r(o.size),
+                 "aabb_min": r(o.position - o.half_extent), "aabb_max": r(o.position + o.half_extent)}
+            if o.kind:
+                d["part"] = o.kind
+            return d
+
+        out = []
+        for o in self.objects:
+            d = entry(o)
+            d["parts"] = [entry(p) for kind in sorted(o.parts) for p in o.parts[kind]]
+            door = o.part("door")
+            if door is not None:
+                h = door_hinge(self.body(o), door, o.part("handle"))
+                d["articulation"] = {"part_id": door.id, "joint": "revolute", "axis_point": r(h.point),
+                                     "axis_direction": r(h.axis), "opening_angle_deg": round(np.degrees(h.angle), 1),
+                                     "inferred": True, "how": h.note}
+            out.append(d)
+        return {"frame": "robot base (x forward, y left, z up), metres, quaternions [x, y, z, w]",
+                "objects": out,
+                "table": {"height": round(self.table.height, 4), "region_xy_min_max": r(self.table.region),
+                          "estimated": self.table.estimated},
+                "workspace": {"min": r(self.workspace.lo), "max": r(self.workspace.hi)}}
