@@ -57,6 +57,8 @@ KEYS = {
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
     "threadpoolctl": "pip:threadpoolctl",
+    "pydantic": "pip:pydantic",
+    "requests": "python3-requests",
 }
 STDLIB = set(sys.stdlib_module_names)
 

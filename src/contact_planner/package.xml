@@ -3,7 +3,7 @@
 <package format="3">
   <name>contact_planner</name>
   <version>0.1.0</version>
-  <description>Object-centric motion planning over point clouds: OMPL RRT-Connect with compiled sphere-tree vs cell-grid collision checks (python-fcl as an alternative), from sparse waypoints to dense, collision-free, time-parameterised object trajectories.</description>
+  <description>Object-centric motion planning over point clouds: OMPL RRT-Connect with compiled sphere-tree vs cell-grid collision checks (python-fcl as an alternative), from sparse waypoints to dense, collision-free, time-parameterised object trajectories; and the task decomposer (rules or an OpenAI-compatible language model) that turns an instruction into sub-tasks with object waypoints.</description>
   <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
   <license>Apache-2.0</license>
 
@@ -17,10 +17,11 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>ompl</exec_depend>
-  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): python-fcl -->
+  <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>python3-requests</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): python-fcl, pydantic -->
 
   <test_depend>python3-pytest</test_depend>
-  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

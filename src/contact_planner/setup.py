@@ -17,12 +17,14 @@ setup(
     description=(
         "Object-centric motion planning over point clouds: OMPL RRT-Connect with compiled sphere-tree vs "
         "cell-grid collision checks (python-fcl as an alternative), from sparse waypoints to dense, "
-        "collision-free, time-parameterised object trajectories."
+        "collision-free, time-parameterised object trajectories; and the task decomposer (rules or an "
+        "OpenAI-compatible language model) that turns an instruction into sub-tasks with object waypoints."
     ),
     license="Apache-2.0",
     entry_points={
         "console_scripts": [
             "object_planner_node = contact_planner.nodes.object_planner:main",
+            "task_decomposer_node = contact_planner.nodes.task_decomposer:main",
         ],
     },
 )
