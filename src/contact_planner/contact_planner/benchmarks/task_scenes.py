@@ -1,4 +1,4 @@
-"""Perceived scenes for the task decomposer's tests, with the sim's object sizes (sim_bridge.core.objects) and
+"""Perceived scenes for the task decomposer (tests, benchmarks): the sim's object sizes (sim_bridge.core.objects) and
 the poses of config/scenes/*.yaml (base frame = the scene's world frame here; the robot works from -x)."""
 
 from __future__ import annotations
