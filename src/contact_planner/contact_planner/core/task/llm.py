@@ -191,8 +191,10 @@ class LlmBackend:
         try:
             choice = r.json()["choices"][0]
             message = choice.get("message") or {}
-            answer = {"content": message.get("content") or "", "refusal": message.get("refusal") or "",
-                      "finish_reason": choice.get("finish_reason") or ""}
+            # scrubbed on receipt: a server that echoes the key leaks it into no message, answer or cache file
+            answer = {"content": self._scrub(str(message.get("content") or "")),
+                      "refusal": self._scrub(str(message.get("refusal") or "")),
+                      "finish_reason": str(choice.get("finish_reason") or "")}
         except (ValueError, KeyError, IndexError, TypeError, AttributeError):
             raise ContactError("LLM_UNAVAILABLE", self._scrub(f"{url} answered no chat completion: "
                                                               f"{r.text[:300]}")) from None
