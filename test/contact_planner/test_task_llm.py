@@ -216,3 +216,16 @@ def test_the_api_key_appears_in_no_message_log_or_cache(server, tmp_path, caplog
     assert server.headers and all(h["Authorization"] == f"Bearer {KEY}" for h in server.headers)
     assert all(KEY not in t for t in texts)
     assert "***" in texts[0]
+
+
+def test_the_shipped_llm_parameters_file_names_declared_parameters_of_their_types():
+    import yaml
+
+    from contact_common.testing import repo_root
+    from contact_planner.nodes.task_decomposer import INTERFACE
+
+    params = yaml.safe_load((repo_root() / "config" / "task_decomposer" / "llm.yaml").read_text())
+    values = params["task_decomposer"]["ros__parameters"]
+    assert values["backend"] == "llm"
+    for name, value in values.items():
+        assert type(value) is type(INTERFACE.param(name).default), name
