@@ -229,6 +229,10 @@ class Scene:
                  "aabb_min": r(o.position - o.half_extent), "aabb_max": r(o.position + o.half_extent)}
             if o.kind:
                 d["part"] = o.kind
+            if o.object_type == "rope":
+                from contact_planner.core.task.shapes import rope_length
+
+                d["length_m"] = round(rope_length(o.points, o.size), 3)
             return d
 
         out = []
