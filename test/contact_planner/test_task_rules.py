@@ -239,3 +239,35 @@ def test_the_schema_is_strict():
     schema = decomposition_schema()
     walk(schema)
     assert list(schema["properties"]) == ["reasoning", "subtasks"]  # the reasoning comes first
+
+
+def single_view_cup():
+    """The cup as one view from -x sees it: the near half of its wall, its lower part hidden behind the plate's
+    rim, the frame at the points' centroid, the box extended down to the table (as perception does)."""
+    rng = np.random.default_rng(1)
+    a = rng.uniform(math.pi / 2, 3 * math.pi / 2, 600)
+    z = rng.uniform(TABLE_Z + 0.04, TABLE_Z + 0.095, 600)
+    pts = np.c_[-0.16 + 0.04 * np.cos(a), -0.22 + 0.04 * np.sin(a), z]
+    centroid = pts.mean(axis=0)
+    local = pts - centroid
+    size = np.array([np.ptp(local[:, 0]), np.ptp(local[:, 1]), TABLE_Z + 0.095 - TABLE_Z])
+    objs = [o for o in kitchen() if o.id != "obj_8"]
+    return [*objs, box("obj_8", "cup", centroid, size, 0.0, pts)]
+
+
+def test_waypoints_are_of_the_request_frame_not_the_box():
+    objs = single_view_cup()
+    sc = scene(objs)
+    cup = sc.by_id["obj_8"]
+    frame = next(o for o in objs if o.id == "obj_8").pose
+    assert np.allclose(cup.frame_pose, frame)
+    assert cup.bottom == pytest.approx(TABLE_Z, abs=1e-4)  # the box reaches the table, the centroid does not
+    assert cup.position[2] < frame[2]
+    d, _ = run("put the cup on the plate", objs)
+    last = wp(d.subtasks[0])[-1]
+    box_centre = last[:3] + Rotation.from_quat(last[3:]).apply(cup.offset)
+    assert box_centre[2] - cup.size[2] / 2 == pytest.approx(sc.by_id["obj_6"].top + 0.005, abs=1e-6)
+    d, _ = run("rotate the cup by 180 degrees", objs)
+    for w in wp(d.subtasks[0]):  # the box turns about its own centre; the frame's origin swings round it
+        assert np.allclose(w[:3] + Rotation.from_quat(w[3:]).apply(cup.offset), cup.position, atol=1e-6)
+    assert np.linalg.norm(wp(d.subtasks[0])[-1, :2] - frame[:2]) > 0.01

@@ -13,7 +13,8 @@ the order they stand around the prepositions (``in``/``on``/``out of``...).  Fam
 - prepare breakfast — the seed's sequence (fridge, milk, toaster, bread, plate) for the objects present.
 
 Steps of one instruction share a state: an object moved by one step starts the next where it was left, a door
-opened stays open.  Waypoints are poses of the object's box frame (base frame, [m]).
+opened stays open.  The geometry works on box poses; the waypoints given out are poses of each object's frame as
+the request gave it (base frame, [m]).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from contact_common.errors import ContactError
 from contact_planner.core.task import lexicon as lx
 from contact_planner.core.task.articulation import Hinge, door_hinge, door_pose, drawer_slide
 from contact_planner.core.task.model import Decomposition, SubTask
-from contact_planner.core.task.scene import TABLE_WORDS, Scene, SceneObject
+from contact_planner.core.task.scene import TABLE_WORDS, Scene, SceneObject, box_to_frame
 from contact_planner.core.task.shapes import fold_stages, letter_targets, order_from_end, rope_length
 
 UNDERSTOOD = ("put/place X in/on Y; open/close the door or drawer of X; take X out of Y; pick up X; "
@@ -269,14 +270,14 @@ class RulesBackend:
     # ------------------------------------------------------------------ steps
     def _add(self, st: _State, obj: SceneObject, text: str, waypoints: list, end: str, *, part: str = "",
              region: str = "", otype: str | None = None, targets=(), shape: str = "") -> None:
-        if waypoints:
-            waypoints = _split_steps(st.poses[obj.id], waypoints, self.config.max_step_m, self.config.max_step_rad)
+        boxes = _split_steps(st.poses[obj.id], waypoints, self.config.max_step_m, self.config.max_step_rad)
+        frames = [_pose(*np.split(box_to_frame(w, obj.offset), [3])) for w in boxes]  # the request's object frame
         st.steps.append(SubTask(instruction=text, object_id=obj.id, object_label=obj.label, part=part,
                                 object_type=otype or obj.object_type, region_prompt=region or part or obj.label,
-                                waypoints=waypoints, point_targets=[[round(float(v), 6) for v in p] for p in targets],
+                                waypoints=frames, point_targets=[[round(float(v), 6) for v in p] for p in targets],
                                 target_shape=shape, end_action=end))
-        if waypoints:
-            st.poses[obj.id] = np.asarray(waypoints[-1], dtype=float)
+        if boxes:
+            st.poses[obj.id] = np.asarray(boxes[-1], dtype=float)
 
     def _hinge(self, owner: SceneObject, door: SceneObject, scene: Scene, st: _State) -> Hinge:
         if door.id not in st.hinges:

@@ -2,10 +2,14 @@
 workspace, all in the robot base frame ([m]; REP 103: x forward, y left, z up).
 
 Objects come as :class:`Perceived` (what an ``ObjectCloud`` carries: id, label, pose of the principal-axes frame
-at the centroid, box extent along those axes, the points).  A label that names a part (``door``, ``drawer``,
-``handle``, ``body``) together with an object's words ("microwave door", "the handle of the fridge door") is
-attached to that object as a part; a bare part label ("door") goes to the object whose box is nearest.  The table
-is the perceived "table" if there is one, else estimated from where most objects stand.
+at the centroid, box extent along those axes, the points).  The box is centred where the points put it (a single
+view's centroid is not the box's centre; a box extended down to its support has its top at the points' top):
+geometry works on box poses, and sub-task waypoints are converted back to the object frame of the request.
+
+A label that names a part (``door``, ``drawer``, ``handle``, ``body``) together with an object's words ("microwave
+door", "the handle of the fridge door") is attached to that object as a part; a bare part label ("door") goes to
+the object whose box is nearest.  The table is the perceived "table" if there is one, else estimated from where
+most objects stand.
 """
 
 from __future__ import annotations
@@ -49,10 +53,17 @@ class SceneObject:
     of_door: bool = False  # a handle on a door
     parts: dict[str, list[SceneObject]] = field(default_factory=dict)
     virtual: bool = False  # an object known only through its parts
+    offset: np.ndarray = field(default_factory=lambda: np.zeros(3))  # box centre in the object frame [m]
 
     @property
     def position(self) -> np.ndarray:
+        """The box centre [m] (``pose`` is the box pose)."""
         return self.pose[:3]
+
+    @property
+    def frame_pose(self) -> np.ndarray:
+        """The perceived object frame's pose (as in the request): the box pose less the offset."""
+        return box_to_frame(self.pose, self.offset)
 
     @property
     def rotation(self) -> Rotation:
@@ -125,6 +136,28 @@ class Workspace:
         return bool(np.all(p >= self.lo - tol) and np.all(p <= self.hi + tol))
 
 
+def box_to_frame(box_pose: np.ndarray, offset: np.ndarray) -> np.ndarray:
+    """A box pose → the pose of the object frame whose box centre sits at ``offset`` in it."""
+    box_pose = np.asarray(box_pose, dtype=float)
+    return np.r_[box_pose[:3] - Rotation.from_quat(box_pose[3:]).apply(offset), box_pose[3:]]
+
+
+def box_offset(pose: np.ndarray, size: np.ndarray, points: np.ndarray | None) -> np.ndarray:
+    """Where the box centre lies in the object frame [m]: the middle of the points' extent along each axis;
+    along a vertical axis whose box is longer than the points (extended to the support) the box's top is the
+    points' top.  Zero without points."""
+    if points is None or len(points) < 10:
+        return np.zeros(3)
+    R = Rotation.from_quat(pose[3:]).as_matrix()
+    local = (points - pose[:3]) @ R
+    lo, hi = local.min(axis=0), local.max(axis=0)
+    out = (lo + hi) / 2
+    for i in range(3):
+        if size[i] > hi[i] - lo[i] + 1e-3 and abs(R[2, i]) > 0.9:
+            out[i] = hi[i] - size[i] / 2 if R[2, i] > 0 else lo[i] + size[i] / 2
+    return out
+
+
 def _part_kind(words: list[str]) -> str:
     present = set(words) & PART_WORDS
     for kind in ("handle", "door", "drawer", "body"):
@@ -146,11 +179,13 @@ class Scene:
         parts: list[SceneObject] = []
         for p in perceived:
             words = name_words(p.label)
-            pose = np.asarray(p.pose, dtype=float).reshape(7)
-            pose[3:] /= np.linalg.norm(pose[3:])
-            obj = SceneObject(p.id, p.label, words, pose, np.abs(np.asarray(p.size, dtype=float).reshape(3)),
-                              None if p.points is None else np.asarray(p.points, dtype=float).reshape(-1, 3),
-                              kind=_part_kind(words))
+            frame = np.asarray(p.pose, dtype=float).reshape(7)
+            frame[3:] /= np.linalg.norm(frame[3:])
+            size = np.abs(np.asarray(p.size, dtype=float).reshape(3))
+            points = None if p.points is None else np.asarray(p.points, dtype=float).reshape(-1, 3)
+            offset = box_offset(frame, size, points)
+            pose = np.r_[frame[:3] + Rotation.from_quat(frame[3:]).apply(offset), frame[3:]]
+            obj = SceneObject(p.id, p.label, words, pose, size, points, kind=_part_kind(words), offset=offset)
             obj.of_door = obj.kind == "handle" and "door" in words
             self.by_id[obj.id] = obj
             (parts if obj.kind else self.objects).append(obj)
@@ -170,7 +205,7 @@ class Scene:
                 owner = min(matches, key=lambda o: o.box_distance(part.position))
             else:  # known only through its parts: an object of its own, with this part's box until a body comes
                 owner = SceneObject(part.id, " ".join(owner_words), owner_words, part.pose.copy(), part.size.copy(),
-                                    virtual=True)
+                                    virtual=True, offset=part.offset.copy())
                 self.objects.append(owner)
         elif self.objects:
             owner = min(self.objects, key=lambda o: o.box_distance(part.position))
@@ -179,7 +214,7 @@ class Scene:
             return
         owner.parts.setdefault(part.kind, []).append(part)
         if part.kind == "body" and owner.virtual:  # the body's box is the object's box
-            owner.pose, owner.size = part.pose.copy(), part.size.copy()
+            owner.pose, owner.size, owner.offset = part.pose.copy(), part.size.copy(), part.offset.copy()
             owner.id = part.id
 
     def body(self, obj: SceneObject) -> SceneObject:
@@ -224,8 +259,8 @@ class Scene:
             return [round(float(x), 4) for x in v]
 
         def entry(o: SceneObject) -> dict:
-            d = {"id": o.id, "label": o.label, "type": o.object_type, "position": r(o.position),
-                 "orientation_xyzw": r(o.pose[3:]), "box_size": r(o.size),
+            d = {"id": o.id, "label": o.label, "type": o.object_type, "position": r(o.frame_pose[:3]),
+                 "orientation_xyzw": r(o.pose[3:]), "box_center": r(o.position), "box_size": r(o.size),
                  "aabb_min": r(o.position - o.half_extent), "aabb_max": r(o.position + o.half_extent)}
             if o.kind:
                 d["part"] = o.kind
@@ -246,7 +281,8 @@ class Scene:
                                      "axis_direction": r(h.axis), "opening_angle_deg": round(np.degrees(h.angle), 1),
                                      "inferred": True, "how": h.note}
             out.append(d)
-        return {"frame": "robot base (x forward, y left, z up), metres, quaternions [x, y, z, w]",
+        return {"frame": "robot base (x forward, y left, z up), metres, quaternions [x, y, z, w]; position and "
+                          "orientation are the object frame's (waypoints move it), box_center its box's centre",
                 "objects": out,
                 "table": {"height": round(self.table.height, 4), "region_xy_min_max": r(self.table.region),
                           "estimated": self.table.estimated},

@@ -61,7 +61,7 @@ def problems(decomposition: Decomposition, scene: Scene, limits: Limits = Limits
             out.append(f"{where}: {len(step.waypoints)} waypoints; at most {limits.max_waypoints} are plausible")
         if len(step.point_targets) > limits.max_point_targets:
             out.append(f"{where}: {len(step.point_targets)} point targets; at most {limits.max_point_targets}")
-        previous = last.get(obj.id, obj.pose)
+        previous = last.get(obj.id, obj.frame_pose)
         for k, w in enumerate(step.waypoints, start=1):
             pose = np.asarray(w, dtype=float)
             if not np.all(np.isfinite(pose)):
