@@ -5,9 +5,10 @@ Perception gives boxes, not joints, so the joint is inferred, and every inferenc
 - a door is a thin box; its thin axis (made horizontal) is the opening side's normal ``n``, signed away from the
   body.  The door is closed when its centre lies on the body's box (within a quarter of its width), open when it
   stands out of it.
-- closed: the hinge is a vertical line on the door's back face, at the edge away from the handle when the handle
-  is perceived; else at the edge the door is offset to (a door beside a control panel is hinged on the far side);
-  else on the left as seen from the front.
+- closed: the door lies on a face of the body (the body's box, which turns less with the view than a thin door's,
+  gives the normal); the hinge is a vertical line on the door's back plane (from its points, else its box), at
+  the edge away from the handle when the handle is perceived; else at the edge the door is offset to (a door
+  beside a control panel is hinged on the far side); else on the left as seen from the front.
 - open: the hinge is the door edge nearest the body; the closed direction lies along the body face it stands on.
 
 The axis is signed so that a positive rotation opens the door.  Angles [rad], points [m], base frame.
@@ -51,6 +52,11 @@ def _horizontal(v: np.ndarray) -> np.ndarray | None:
     return None if n < 1e-6 else h / n
 
 
+def _corners(obj: SceneObject) -> np.ndarray:
+    signs = np.array([[sx, sy, sz] for sx in (-1, 1) for sy in (-1, 1) for sz in (-1, 1)], dtype=float)
+    return obj.position + obj.rotation.apply(signs * obj.size / 2)
+
+
 def _signed_angle(a: np.ndarray, b: np.ndarray, axis: np.ndarray) -> float:
     return math.atan2(float(np.dot(np.cross(a, b), axis)), float(np.dot(a, b)))
 
@@ -70,9 +76,20 @@ def door_hinge(body: SceneObject, door: SceneObject, handle: SceneObject | None 
     others = [i for i in range(3) if i != thin]
     across = min(others, key=lambda i: abs(R[2, i]))  # the door's horizontal in-plane axis
     width = float(door.size[across])
-    thickness = float(door.size[thin])
     if body is door or body.box_distance(door.position) <= max(0.03, 0.25 * width):
+        if body is not door:  # a closed door lies on a face of the body, whose box turns less with the view
+            best = max((a for i in range(3) if (a := _horizontal(body.rotation.as_matrix()[:, i])) is not None),
+                       key=lambda a: abs(np.dot(a, n)))
+            if abs(np.dot(best, n)) > math.cos(math.radians(30)):
+                n = best * np.sign(np.dot(best, n))
         h = np.cross(UP, n)  # the viewer's right, facing the door
+        # the door's back plane and side edges along n and h: from its points (the handle stands in front of
+        # the door, inside its width), else from its box's corners
+        pts = door.points if door.points is not None and len(door.points) >= 10 else _corners(door)
+        back = float(np.min(pts @ n))
+        lo_h, hi_h = float(np.min(pts @ h)), float(np.max(pts @ h))
+        width = hi_h - lo_h
+        middle = door.position + n * (back - door.position @ n) + h * ((lo_h + hi_h) / 2 - door.position @ h)
         if handle is not None and abs(np.dot(handle.position - door.position, h)) > 0.01:
             side = -np.sign(np.dot(handle.position - door.position, h))
             note = "hinge on the door edge away from the perceived handle"
@@ -82,7 +99,7 @@ def door_hinge(body: SceneObject, door: SceneObject, handle: SceneObject | None 
         else:
             side = -1.0
             note = "handle not perceived, door centred: hinge assumed on the left as seen from the front"
-        point = door.position - n * thickness / 2 + side * h * width / 2
+        point = middle + side * h * width / 2
         closed = -side * h
         angle = 0.0
     else:

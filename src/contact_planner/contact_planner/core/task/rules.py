@@ -330,14 +330,15 @@ class RulesBackend:
                            f"'the door of the {owner.label}' (or its drawer) too")
 
     def _opening(self, y: SceneObject, scene: Scene, st: _State):
-        """(face centre [m], outward normal, depth [m], width [m]) of a door container's compartment."""
+        """(opening centre [m], outward normal, depth [m], width [m]) of a door container's compartment."""
         door = y.part("door")
         h = self._hinge(y, door, scene, st)
-        closed = h.point + h.closed_direction * h.width / 2 + h.normal * float(np.min(door.size)) / 2
-        closed[2] = door.position[2] if abs(h.angle) < math.radians(20) else closed[2]
+        face = h.point + h.closed_direction * h.width / 2  # the opening's centre, on the hinge's plane
+        face[2] = door.position[2]
         body = scene.body(y)
-        depth = float(np.abs(body.rotation.as_matrix().T @ h.normal) @ body.size)
-        return closed, h.normal, depth, h.width
+        back = float(np.abs(body.rotation.as_matrix().T @ h.normal) @ body.size) / 2  # body half extent along n
+        depth = float(np.dot(body.position - face, -h.normal)) + back  # the opening to the body's back face
+        return face, h.normal, depth, h.width
 
     def _ensure_open(self, y: SceneObject, scene: Scene, st: _State) -> None:
         door = y.part("door")
