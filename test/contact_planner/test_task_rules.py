@@ -71,7 +71,8 @@ def test_open_and_close_follow_the_hinge_arc_both_ways():
     d, _ = run("close the microwave door", kitchen(door_open_deg=90.0))
     (step,) = d.subtasks
     assert np.allclose(wp(step)[-1, :2], closed[:2], atol=0.015)
-    assert abs(yaw_of(wp(step)[-1, 3:]) - yaw_of(closed[3:])) < math.radians(2)
+    turn = Rotation.from_quat(wp(step)[-1, 3:]) * Rotation.from_quat(closed[3:]).inv()
+    assert turn.magnitude() < math.radians(2)
     d, _ = run("open the oven", kitchen(door_open_deg=45.0))
     assert len(d.subtasks[0].waypoints) == 2  # 45 -> 90 deg in 22.5 deg steps
 

@@ -120,3 +120,26 @@ def test_the_rope_letter_lies_on_the_table_where_the_rope_is(cache):
     assert np.allclose(t[:, 2], (lo[2] + hi[2]) / 2, atol=0.01)
     assert np.linalg.norm(t.mean(axis=0)[:2] - (lo[:2] + hi[:2]) / 2) < 0.1
     assert np.sum(np.linalg.norm(np.diff(t, axis=0), axis=1)) == pytest.approx(0.6, rel=0.1)
+
+
+@pytest.mark.parametrize("degrees", [45.0, 90.0])
+def test_an_open_door_is_seen_open_and_closes_onto_the_body(kitchen_sim, degrees):
+    closed = Scene(kitchen_sim.perceive(["microwave", "microwave door"])).by_id["obj_1"]
+    kitchen_sim.scene.set_joint_positions("microwave", {"door_hinge": math.radians(degrees)})
+    try:
+        objs = kitchen_sim.perceive(["microwave", "microwave door", "the handle of the microwave door", "cup"])
+    finally:
+        kitchen_sim.scene.set_joint_positions("microwave", {"door_hinge": 0.0})
+    result = TaskDecomposer().decompose("close the microwave door", objs)
+    note = next(line for line in result.decomposition.reasoning.splitlines() if "hinge inferred" in line)
+    seen = float(note.split("opening now ")[1].split(" deg")[0])
+    assert seen == pytest.approx(degrees, abs=10.0)
+    point = np.array([float(v) for v in note.split("axis through [")[1].split("]")[0].split(",")])
+    assert np.linalg.norm(point[:2] - hinge_of(kitchen_sim, "microwave")[:2]) < 0.04
+    (step,) = result.decomposition.subtasks
+    door = Scene(objs).by_id[step.object_id]
+    last = np.asarray(step.waypoints[-1])
+    planned = last[:3] + Rotation.from_quat(last[3:]).apply(door.offset)
+    assert np.linalg.norm(planned[:2] - closed.position[:2]) < 0.05  # single views of two sides of the door
+    steps = TaskDecomposer().decompose("put the cup in the microwave", objs).decomposition.subtasks
+    assert [s.object_label for s in steps] == (["cup"] if degrees > 60 else ["microwave door", "cup"])

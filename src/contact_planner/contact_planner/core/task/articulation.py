@@ -3,8 +3,9 @@
 Perception gives boxes, not joints, so the joint is inferred, and every inference says how it was made:
 
 - a door is a thin box; its thin axis (made horizontal) is the opening side's normal ``n``, signed away from the
-  body.  The door is closed when its centre lies on the body's box (within a quarter of its width), open when it
-  stands out of it.
+  body.  The door is closed when its centre lies on the body's box (within a quarter of its width) and it stands
+  square to the body (within 15 degrees), open otherwise.  The body is the object less its doors
+  (:meth:`Scene._bare_body`) when the object was segmented whole.
 - closed: the door lies on a face of the body (the body's box, which turns less with the view than a thin door's,
   gives the normal); the hinge is a vertical line on the door's back plane (from its points, else its box), at
   the edge away from the handle when the handle is perceived; else at the edge the door is offset to (a door
@@ -76,7 +77,10 @@ def door_hinge(body: SceneObject, door: SceneObject, handle: SceneObject | None 
     others = [i for i in range(3) if i != thin]
     across = min(others, key=lambda i: abs(R[2, i]))  # the door's horizontal in-plane axis
     width = float(door.size[across])
-    if body is door or body.box_distance(door.position) <= max(0.03, 0.25 * width):
+    Rb = body.rotation.as_matrix()
+    square = max(abs(np.dot(a, n)) for i in range(3) if (a := _horizontal(Rb[:, i])) is not None)
+    lies_on = body.box_distance(door.position) <= max(0.03, 0.25 * width) and square > math.cos(math.radians(15))
+    if body is door or lies_on:
         if body is not door:  # a closed door lies on a face of the body, whose box turns less with the view
             best = max((a for i in range(3) if (a := _horizontal(body.rotation.as_matrix()[:, i])) is not None),
                        key=lambda a: abs(np.dot(a, n)))
@@ -105,27 +109,38 @@ def door_hinge(body: SceneObject, door: SceneObject, handle: SceneObject | None 
     else:
         e = _horizontal(R[:, across])
         edges = [door.position + e * width / 2, door.position - e * width / 2]
-        dist = [body.box_distance(p) for p in edges]
-        point, free = (edges[0], edges[1]) if dist[0] <= dist[1] else (edges[1], edges[0])
-        current = _horizontal(free - point)
+        near, free = sorted(edges, key=body.box_distance)
         Rb = body.rotation.as_matrix()
-        faces = []
-        for i in range(3):
-            a = _horizontal(Rb[:, i])
-            if a is None or abs(Rb[2, i]) > 0.7:
-                continue
-            for s in (1.0, -1.0):
-                face = float(np.dot(point - body.position, s * a)) - body.size[i] / 2  # 0: the hinge is on it
-                if np.dot(door.position - point, s * a) > 0:
-                    faces.append((abs(face), s * a))
-        n = min(faces, key=lambda f: f[0])[1]
-        inward = body.position - point
-        closed = _horizontal(inward - np.dot(inward, n) * n)
-        note = "door open: hinge on the door edge nearest the body, closed along the body's front face"
-        axis = np.cross(closed, n)
-        axis /= np.linalg.norm(axis)
-        angle = _signed_angle(closed, current, axis)
-        return Hinge(point, axis, closed, n, width, angle, note)
+        axes = [(a, body.size[i] / 2) for i in range(3) if (a := _horizontal(Rb[:, i])) is not None
+                and abs(Rb[2, i]) <= 0.7]
+        if len(axes) != 2:
+            raise ValueError(f"{body.describe()} does not stand upright: no hinge can be inferred")
+        corners = [body.position + s0 * axes[0][0] * axes[0][1] + s1 * axes[1][0] * axes[1][1]
+                   for s0 in (1.0, -1.0) for s1 in (1.0, -1.0)]
+        corner = min(corners, key=lambda c: float(np.linalg.norm((c - near)[:2])))
+        if np.linalg.norm((corner - near)[:2]) < 0.06:
+            point = np.r_[corner[:2], door.position[2]]
+            note = "door open: hinge on the body's vertical edge nearest the door"
+        else:
+            point = near
+            note = "door open: hinge on the door edge nearest the body"
+        current = _horizontal(free - point)
+        best = None
+        for a, _ in axes:
+            for candidate in (a, -a):
+                if np.dot(point - body.position, candidate) <= 0:
+                    continue  # the hinge is on the face this normal points out of
+                inward = body.position - point
+                closed_c = _horizontal(inward - np.dot(inward, candidate) * candidate)
+                axis_c = np.cross(closed_c, candidate)
+                axis_c /= np.linalg.norm(axis_c)
+                opening = _signed_angle(closed_c, current, axis_c)
+                if -0.1 <= opening <= math.radians(175) and (best is None or opening < best[0]):
+                    best = (opening, candidate, closed_c, axis_c)
+        if best is None:
+            raise ValueError(f"cannot tell how {door.describe()} is hinged on {body.describe()}")
+        angle, n, closed, axis = best
+        return Hinge(point, axis, closed, n, width, angle, note + ", closed along the body face it opens from")
     axis = np.cross(closed, n)
     axis /= np.linalg.norm(axis)
     return Hinge(point, axis, closed, n, width, angle, note)

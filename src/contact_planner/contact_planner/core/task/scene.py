@@ -14,9 +14,11 @@ most objects stand.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 
 import numpy as np
+from scipy.spatial import ConvexHull, cKDTree
 from scipy.spatial.transform import Rotation
 
 from contact_planner.core.task.lexicon import PART_WORDS, name_words
@@ -158,6 +160,23 @@ def box_offset(pose: np.ndarray, size: np.ndarray, points: np.ndarray | None) ->
     return out
 
 
+def _footprint_angle(xy: np.ndarray) -> float:
+    """Yaw [rad] of the smallest-area rectangle around points (N, 2): one side lies on an edge of their hull."""
+    try:
+        hull = xy[ConvexHull(xy).vertices]
+    except Exception:  # noqa: BLE001 - degenerate (collinear) footprints: any orientation does
+        return 0.0
+    best = (np.inf, 0.0)
+    for a, b in zip(hull, np.roll(hull, -1, axis=0)):
+        angle = math.atan2(b[1] - a[1], b[0] - a[0])
+        c, s = math.cos(angle), math.sin(angle)
+        u, v = hull @ np.array([c, s]), hull @ np.array([-s, c])
+        area = float(np.ptp(u) * np.ptp(v))
+        if area < best[0] - 1e-12:
+            best = (area, angle)
+    return best[1]
+
+
 def _part_kind(words: list[str]) -> str:
     present = set(words) & PART_WORDS
     for kind in ("handle", "door", "drawer", "body"):
@@ -191,6 +210,8 @@ class Scene:
             (parts if obj.kind else self.objects).append(obj)
         for part in parts:
             self._attach(part)
+        for obj in self.objects:
+            self._bare_body(obj)
         self.table = self._table()
         self.workspace = self._workspace(workspace_margin_m, workspace_height_m)
 
@@ -216,6 +237,27 @@ class Scene:
         if part.kind == "body" and owner.virtual:  # the body's box is the object's box
             owner.pose, owner.size, owner.offset = part.pose.copy(), part.size.copy(), part.offset.copy()
             owner.id = part.id
+
+    def _bare_body(self, obj: SceneObject) -> None:
+        """An object segmented whole (its door included) gets a body of its own: its points less those of its
+        doors and drawers, boxed upright on their footprint's smallest rectangle, down to where it stands."""
+        movable = [p for kind in ("door", "drawer") for p in obj.parts.get(kind, []) if p.points is not None]
+        if "body" in obj.parts or not movable or obj.points is None:
+            return
+        moving = np.vstack([p.points for p in movable])
+        near, _ = cKDTree(moving).query(obj.points, k=1, distance_upper_bound=0.015)
+        rest = obj.points[~np.isfinite(near)]
+        if len(rest) < 50:
+            return
+        angle = _footprint_angle(rest[:, :2])
+        rot = Rotation.from_euler("z", angle)
+        local = rot.inv().apply(rest)
+        lo, hi = local.min(axis=0), local.max(axis=0)
+        lo[2] = min(lo[2], obj.bottom)  # the support, which one view does not see
+        centre = rot.apply((lo + hi) / 2)
+        body = SceneObject(obj.id, obj.label, obj.words, np.r_[centre, rot.as_quat()], hi - lo, rest, kind="body",
+                           offset=np.zeros(3))
+        obj.parts["body"] = [body]
 
     def body(self, obj: SceneObject) -> SceneObject:
         """The object's body (its ``body`` part where perceived, else the object)."""
