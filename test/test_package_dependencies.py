@@ -37,6 +37,7 @@ KEYS = {
     "numba": "python3-numba",
     "matplotlib": "python3-matplotlib",
     "tqdm": "python3-tqdm",
+    "rich": "python3-rich",
     "cv2": "python3-opencv",
     "open3d": "python3-open3d",
     "pytest": "python3-pytest",

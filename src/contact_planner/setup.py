@@ -23,6 +23,8 @@ setup(
     entry_points={
         "console_scripts": [
             "object_planner_node = contact_planner.nodes.object_planner:main",
+            "task_runner_node = contact_planner.nodes.task_runner:main",
+            "contact_task = contact_planner.task_cli:main",
         ],
     },
 )

@@ -317,11 +317,13 @@ def run_node(
     argv: Sequence[str] | None = None,
     *,
     until: Callable[[Any], bool] | None = None,
+    threads: int = 1,
 ) -> int:
     """Run one node in this process until SIGINT/SIGTERM (or ``until(node)`` is true).
 
     ``factory`` builds the node after ``rclpy.init``; it may raise :class:`NodeStartError`.
-    Returns the process exit code.
+    ``threads`` > 1 spins a multi-threaded executor (a node whose callbacks wait for other nodes' answers, in a
+    reentrant callback group). Returns the process exit code.
     """
     argv = list(sys.argv if argv is None else argv)
     if wants_help(argv):
@@ -339,7 +341,7 @@ def run_node(
     report_started()
 
     import rclpy
-    from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+    from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor, SingleThreadedExecutor
     from rclpy.signals import SignalHandlerOptions
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
@@ -353,7 +355,7 @@ def run_node(
         except NodeStartError as exc:
             print(f"[{interface.node_name}] cannot start: {exc}", file=sys.stderr)
             return EXIT_START_FAILED
-        executor = SingleThreadedExecutor()
+        executor = SingleThreadedExecutor() if threads <= 1 else MultiThreadedExecutor(num_threads=threads)
         executor.add_node(node)
 
         def spin() -> None:
@@ -392,12 +394,12 @@ def run_node(
     return EXIT_OK
 
 
-def main_for(node_cls: type, interface: NodeInterface | None = None) -> Callable[[], int]:
+def main_for(node_cls: type, interface: NodeInterface | None = None, threads: int = 1) -> Callable[[], int]:
     """Build the console-script entry point of ``node_cls`` (which has an ``INTERFACE``)."""
     iface = interface or node_cls.INTERFACE
 
     def main(argv: Sequence[str] | None = None) -> int:
-        return run_node(node_cls, iface, argv)
+        return run_node(node_cls, iface, argv, threads=threads)
 
     main.__doc__ = iface.summary
     return main

@@ -11,14 +11,14 @@ naming it. The first failure ends the run: a task whose grasp cannot be refined 
 Stages, in order (:data:`STAGES`): ``segment`` (objects from the camera), ``decompose`` (sub-tasks), then for each
 sub-task ``plan`` (dense object trajectory), ``predict`` (contact proposals for the trajectory's motion),
 ``refine`` (hand pose and finger joints), ``execute`` (arm + hand on the drivers; a dry run plans only) and
-``check`` (where the object ended, against the sub-task's goal).
+``check`` (where the object ended, against the sub-task's goal; not in a dry run).
 """
 
 from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from dataclasses import asdict, dataclass, field, replace
+from dataclasses import asdict, dataclass, field, fields, replace
 from typing import Any, Protocol
 
 from contact_planner.core.report import View
@@ -90,9 +90,12 @@ class TaskReport:
     first_motion_s: float | None = None  # instruction to the first command sent to a driver [s]
     total_s: float = 0.0
     views: list[View] = field(default_factory=list, repr=False)  # what the report draws (not in summary.json)
+    raw_subtasks: list[Any] = field(default_factory=list, repr=False)  # the decomposition as the stages gave it
 
     def to_dict(self) -> dict[str, Any]:
-        return {k: v for k, v in asdict(self).items() if k != "views"}
+        out = {f.name: getattr(self, f.name) for f in fields(self) if f.name not in ("views", "raw_subtasks")}
+        out["stages"] = [asdict(s) for s in self.stages]
+        return out
 
 
 class TaskStages(Protocol):
@@ -154,6 +157,7 @@ class TaskRunner:
             subtasks, report.reasoning, used = self._stage(
                 report, t0, "decompose", None, lambda b: self.stages.decompose(instruction, objects, b))
             report.backend = used or backend
+            report.raw_subtasks = list(subtasks)
             report.subtasks = [self.stages.subtask_summary(s) for s in subtasks]
             for i, sub in enumerate(subtasks):
                 done = 0.1 + 0.9 * i / len(subtasks)
@@ -169,8 +173,9 @@ class TaskRunner:
                 self.progress(f"execute {i + 1}/{len(subtasks)}", i, done + 3 * step)
                 self._stage(report, t0, "execute", i, lambda b, s=sub, p=plan, g=grasp: self.stages.execute(
                     s, objects, p, g, dry_run, b, first_motion))
-                self.progress(f"check {i + 1}/{len(subtasks)}", i, done + 4 * step)
-                self._stage(report, t0, "check", i, lambda b, s=sub, p=plan: self.stages.check(s, objects, p, b))
+                if not dry_run:  # a dry run moves nothing: there is no outcome to check
+                    self.progress(f"check {i + 1}/{len(subtasks)}", i, done + 4 * step)
+                    self._stage(report, t0, "check", i, lambda b, s=sub, p=plan: self.stages.check(s, objects, p, b))
             report.success = True
             report.message = f"{len(subtasks)} sub-task(s) done" + (" (dry run: nothing moved)" if dry_run else "")
         except _Stop:

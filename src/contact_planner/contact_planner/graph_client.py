@@ -1,0 +1,330 @@
+"""The task runner's stages as calls into the running graph (rclpy): every stage is a service or action of another
+node, reached over DDS — never an in-process shortcut — so a task script, the ``execute_task`` action and a real
+robot cell run the same code.
+
+=========  ==============================================================================================
+stage      call
+=========  ==============================================================================================
+segment    ``segment_objects`` (segmentation_node) with its standing prompts
+decompose  ``decompose_task`` (task_decomposer_node)
+plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud in its own frame, the other
+           objects as obstacles, the sub-task's waypoints
+predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``
+refine     ``refine_grasp`` (wbr_node) on the best proposal
+execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers
+check      ``<sim>/get_object_states`` where the simulator runs (ground truth), else ``segment_objects`` again:
+           the object within ``goal_tolerance_m`` / ``goal_tolerance_rad`` of the trajectory's end
+=========  ==============================================================================================
+
+Each call waits for its server at most the stage's budget (a missing node is a ``NOT_READY`` failure naming it)
+and for its answer for the rest of it (``TimeoutError`` naming the service); a response with ``success = false``
+is a :class:`~contact_planner.core.runner.StageFailure` with the response's own code and message.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from rclpy.action import ActionClient
+from rclpy.callback_groups import ReentrantCallbackGroup
+
+from contact_common.conversions import (
+    cloud_xyz_normals,
+    matrix_to_pose,
+    points_to_cloud,
+    pose_array_to_array,
+    pose_to_matrix,
+)
+from contact_common.errors import code_name
+from contact_interfaces.action import ExecuteGrasp
+from contact_interfaces.srv import (
+    DecomposeTask,
+    GetObjectStates,
+    PlanObjectTrajectory,
+    PredictContacts,
+    RefineGrasp,
+    SegmentObjects,
+)
+from contact_planner.core.report import View
+from contact_planner.core.runner import StageFailure
+
+HANDS = {"flexiv_leap": "leap_hand", "flexiv_allegro": "allegro_hand", "movo": "kg3_gripper"}
+
+
+@dataclass(frozen=True)
+class GraphClientConfig:
+    robot: str = "flexiv_leap"
+    seed: int = 0
+    sim_namespace: str = "sim"  # where get_object_states is; empty = no simulator (check by perception)
+    motion_horizon_m: float = 0.05  # predict contacts for the motion of the trajectory's first this-many metres
+    num_samples: int = 5
+    max_contacts: int = 4
+    goal_tolerance_m: float = 0.02
+    goal_tolerance_rad: float = 0.1745  # 10 degrees
+    workspace_margin_m: float = 0.3  # planner bounds: the objects' bounding box grown by this
+
+
+def _wait(future: Any, timeout_s: float, what: str) -> Any:
+    done = threading.Event()
+    future.add_done_callback(lambda _f: done.set())
+    if not done.wait(timeout_s):
+        future.cancel()
+        raise TimeoutError(f"{what} did not answer within {timeout_s:.1f} s (is its node running?)")
+    return future.result()
+
+
+def _checked(response: Any, what: str) -> Any:
+    if not response.success:
+        raise StageFailure(code_name(response.error_code), f"{what}: {response.message}")
+    return response
+
+
+def _rotation_angle(r: np.ndarray) -> float:
+    return float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
+
+
+class GraphClient:
+    """:class:`~contact_planner.core.runner.TaskStages` over the graph. ``node`` must be spun by a multi-threaded
+    executor (the calls block the calling thread until their futures are done)."""
+
+    def __init__(self, node: Any, config: GraphClientConfig = GraphClientConfig()):
+        if config.robot not in HANDS:
+            raise ValueError(f"unknown robot {config.robot!r}; robots: {', '.join(HANDS)}")
+        self.node, self.config, self.hand = node, config, HANDS[config.robot]
+        group = ReentrantCallbackGroup()
+        sim = config.sim_namespace.strip("/")
+        self._clients = {
+            "segment_objects": node.create_client(SegmentObjects, "segment_objects", callback_group=group),
+            "decompose_task": node.create_client(DecomposeTask, "decompose_task", callback_group=group),
+            "plan_object_trajectory": node.create_client(PlanObjectTrajectory, "plan_object_trajectory",
+                                                         callback_group=group),
+            "predict_contacts": node.create_client(PredictContacts, "predict_contacts", callback_group=group),
+            "refine_grasp": node.create_client(RefineGrasp, "refine_grasp", callback_group=group),
+        }
+        if sim:
+            self._clients["get_object_states"] = node.create_client(GetObjectStates, f"/{sim}/get_object_states",
+                                                                    callback_group=group)
+        self._execute = ActionClient(node, ExecuteGrasp, "execute_grasp", callback_group=group)
+        self._start_truth: dict[str, np.ndarray] = {}  # ground-truth poses before the task (remember_start)
+
+    # ------------------------------------------------------------------------------------------- plumbing
+
+    def _call(self, name: str, request: Any, timeout_s: float) -> Any:
+        client = self._clients[name]
+        t0 = time.monotonic()
+        if not client.wait_for_service(timeout_sec=timeout_s):
+            raise StageFailure("NOT_READY", f"service {client.srv_name} is not available (is its node running?)")
+        left = max(0.1, timeout_s - (time.monotonic() - t0))
+        return _checked(_wait(client.call_async(request), left, f"service {client.srv_name}"), name)
+
+    def _object(self, objects: Any, object_id: str) -> Any:
+        for obj in objects.objects:
+            if obj.id == object_id:
+                return obj
+        known = ", ".join(f"{o.id} ({o.label})" for o in objects.objects) or "none"
+        raise StageFailure("UNKNOWN_TASK_OBJECT", f"sub-task object {object_id!r} was not perceived; objects: {known}")
+
+    # ------------------------------------------------------------------------------------------- stages
+
+    def segment(self, instruction: str, timeout_s: float) -> Any:
+        return self._call("segment_objects", SegmentObjects.Request(), timeout_s).objects
+
+    def decompose(self, instruction: str, objects: Any, timeout_s: float):
+        req = DecomposeTask.Request(instruction=instruction, objects=objects, robot=self.config.robot)
+        res = self._call("decompose_task", req, timeout_s)
+        if not res.subtasks:
+            raise StageFailure("TASK_NOT_UNDERSTOOD", "the decomposition has no sub-tasks")
+        return list(res.subtasks), res.reasoning, res.backend_used
+
+    def subtask_summary(self, subtask: Any) -> dict[str, Any]:
+        return {"instruction": subtask.instruction, "object": f"{subtask.object_label} ({subtask.object_id})",
+                "part": subtask.part, "type": subtask.object_type, "waypoints": len(subtask.waypoints.poses),
+                "end": subtask.end_action}
+
+    def plan(self, subtask: Any, objects: Any, timeout_s: float) -> Any:
+        if subtask.object_type not in ("rigid", "articulated", ""):
+            raise StageFailure("UNSUPPORTED", f"sub-task {subtask.instruction!r}: {subtask.object_type} objects are "
+                                              "not planned as rigid trajectories yet")
+        obj = self._object(objects, subtask.object_id)
+        points, normals = cloud_xyz_normals(obj.cloud)
+        t_obj = pose_to_matrix(obj.pose)
+        local = (points - t_obj[:3, 3]) @ t_obj[:3, :3]
+        others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
+        obstacles = np.concatenate(others) if others else np.zeros((0, 3), np.float32)
+        every = np.concatenate([points, obstacles, pose_array_to_array(subtask.waypoints)[:, :3]])
+        lo, hi = every.min(axis=0) - self.config.workspace_margin_m, every.max(axis=0) + self.config.workspace_margin_m
+        frame = obj.header.frame_id
+        req = PlanObjectTrajectory.Request()
+        req.header.frame_id = frame
+        req.object_cloud = points_to_cloud(local, frame)
+        req.start_pose = obj.pose
+        req.waypoints = subtask.waypoints
+        req.obstacle_cloud = points_to_cloud(obstacles, frame)
+        req.workspace_min.x, req.workspace_min.y, req.workspace_min.z = (float(v) for v in lo)
+        req.workspace_max.x, req.workspace_max.y, req.workspace_max.z = (float(v) for v in hi)
+        req.planning_time = float(min(5.0, 0.5 * timeout_s))
+        res = self._call("plan_object_trajectory", req, timeout_s)
+        return {"object": obj, "points": points, "normals": normals, "response": res}
+
+    def _motion_delta(self, trajectory: Any) -> Any:
+        poses = [pose_to_matrix(p) for p in trajectory.poses]
+        start = poses[0]
+        end = next((p for p in poses if np.linalg.norm(p[:3, 3] - start[:3, 3]) >= self.config.motion_horizon_m),
+                   poses[-1])
+        return matrix_to_pose(end @ np.linalg.inv(start))
+
+    def predict(self, subtask: Any, objects: Any, plan: Any, timeout_s: float) -> Any:
+        obj = plan["object"]
+        req = PredictContacts.Request(hand=self.hand, object_type=subtask.object_type or "rigid",
+                                      num_samples=self.config.num_samples, max_contacts=self.config.max_contacts,
+                                      seed=self.config.seed)
+        req.header = obj.header
+        req.object_cloud = obj.cloud
+        req.target_pose_delta = self._motion_delta(plan["response"].trajectory)
+        res = self._call("predict_contacts", req, timeout_s)
+        if not res.heatmaps:
+            raise StageFailure("NO_FEASIBLE_GRASP", "predict_contacts returned no proposal")
+        return {"points": plan["points"], "response": res}
+
+    def refine(self, subtask: Any, objects: Any, contacts: Any, timeout_s: float) -> Any:
+        plan_obj = self._object(objects, subtask.object_id)
+        failures = []
+        deadline = time.monotonic() + timeout_s
+        # Best proposal first; the next one when no grasp realises it.
+        for i, proposal in enumerate(contacts["response"].heatmaps):
+            left = deadline - time.monotonic()
+            if left <= 0.1:
+                break
+            req = RefineGrasp.Request(hand=self.hand, proposal=proposal, method="wbr", seed=self.config.seed)
+            req.header = plan_obj.header
+            req.object_cloud = plan_obj.cloud
+            try:
+                return {"proposal": proposal, "object": plan_obj, "response": self._call("refine_grasp", req, left)}
+            except StageFailure as exc:
+                if exc.code != "NO_FEASIBLE_GRASP":
+                    raise
+                failures.append(f"proposal {i + 1}: {exc.message}")
+        raise StageFailure("NO_FEASIBLE_GRASP", "; ".join(failures) or f"no proposal refined within {timeout_s:g} s")
+
+    def execute(self, subtask: Any, objects: Any, plan: Any, grasp: Any, dry_run: bool, timeout_s: float,
+                on_motion: Callable[[], None]) -> Any:
+        t0 = time.monotonic()
+        if not self._execute.wait_for_server(timeout_sec=timeout_s):
+            raise StageFailure("NOT_READY", "action execute_grasp is not available (is grasp_executor_node running?)")
+        g, traj = grasp["response"], plan["response"]
+        goal = ExecuteGrasp.Goal(robot=self.config.robot, palm_pose=g.palm_pose, hand_joints=g.hand_joints,
+                                 joint_torques=list(g.joint_torques), object_start_pose=plan["object"].pose,
+                                 object_trajectory=traj.trajectory, time_from_start=list(traj.time_from_start),
+                                 dry_run=dry_run)
+        goal.header = plan["object"].header
+
+        def feedback(msg: Any) -> None:
+            if msg.feedback.phase not in ("", "plan") and not dry_run:
+                on_motion()
+
+        left = max(0.1, timeout_s - (time.monotonic() - t0))
+        handle = _wait(self._execute.send_goal_async(goal, feedback_callback=feedback), left, "action execute_grasp")
+        if not handle.accepted:
+            raise StageFailure("EXECUTION_FAILED", "execute_grasp refused the goal")
+        left = max(0.1, timeout_s - (time.monotonic() - t0))
+        try:
+            result = _wait(handle.get_result_async(), left, "action execute_grasp").result
+        except TimeoutError:
+            handle.cancel_goal_async()
+            raise
+        return _checked(result, "execute_grasp")
+
+    def check(self, subtask: Any, objects: Any, plan: Any, timeout_s: float) -> Any:
+        goal = pose_to_matrix(plan["response"].trajectory.poses[-1])
+        if "get_object_states" in self._clients:
+            res = self._call("get_object_states", GetObjectStates.Request(names=[plan["object"].label]), timeout_s)
+            if not res.objects:
+                raise StageFailure("UNKNOWN_OBJECT", f"the simulator has no object {plan['object'].label!r}")
+            state = res.objects[0].pose
+            # Ground truth is the body's base pose; the perceived object frame sits at an offset from it that the
+            # object carries along: compare the motion of both from their start.
+            reached = pose_to_matrix(state)
+            start_truth = self._start_truth.get(plan["object"].label, reached)
+            moved = reached @ np.linalg.inv(start_truth)
+            final = moved @ pose_to_matrix(plan["object"].pose)
+        else:
+            again = self._call("segment_objects", SegmentObjects.Request(prompts=[plan["object"].label]), timeout_s)
+            if not again.objects.objects:
+                raise StageFailure("STAGE_FAILED", f"{plan['object'].label!r} is no longer seen")
+            final = pose_to_matrix(again.objects.objects[0].pose)
+        dist = float(np.linalg.norm(final[:3, 3] - goal[:3, 3]))
+        angle = _rotation_angle(final[:3, :3].T @ goal[:3, :3])
+        if dist > self.config.goal_tolerance_m or angle > self.config.goal_tolerance_rad:
+            raise StageFailure("STAGE_FAILED", f"{plan['object'].label!r} ended {dist * 100:.1f} cm / "
+                                               f"{np.degrees(angle):.1f} deg from its goal (tolerance "
+                                               f"{self.config.goal_tolerance_m * 100:g} cm / "
+                                               f"{np.degrees(self.config.goal_tolerance_rad):g} deg)")
+        return {"distance_m": dist, "angle_rad": angle}
+
+    def remember_start(self, timeout_s: float = 5.0) -> None:
+        """Record the simulator's ground-truth poses before anything moves (for :meth:`check`); without a
+        simulator answering, :meth:`check` falls back to perception."""
+        if "get_object_states" not in self._clients:
+            return
+        try:
+            res = self._call("get_object_states", GetObjectStates.Request(), timeout_s)
+        except (StageFailure, TimeoutError) as exc:
+            self.node.get_logger().warning(f"no ground truth ({exc}); the outcome is checked by perception")
+            del self._clients["get_object_states"]
+            return
+        self._start_truth = {o.name: pose_to_matrix(o.pose) for o in res.objects}
+
+    # ------------------------------------------------------------------------------------------- the report
+
+    def describe(self, stage: str, result: Any) -> dict[str, Any]:
+        if stage == "segment":
+            return {"objects": [f"{o.id} ({o.label})" for o in result.objects]}
+        if stage == "plan":
+            r = result["response"]
+            return {"poses": len(r.trajectory.poses), "duration_s": float(r.time_from_start[-1]) if len(
+                r.time_from_start) else 0.0, "planning_time_s": round(r.planning_time, 3)}
+        if stage == "predict":
+            best = result["response"].heatmaps[0]
+            return {"proposals": len(result["response"].heatmaps), "contacts": len(best.contact_points),
+                    "best_residual": round(float(best.wrench_residual), 4)}
+        if stage == "refine":
+            r = result["response"]
+            return {"fingers": list(r.fingers), "residual": round(r.wrench_residual, 4),
+                    "max_penetration_m": round(r.max_penetration, 4), "iterations": r.iterations}
+        if stage == "execute":
+            return {"phases": list(result.phases), "execution_time_s": round(result.execution_time, 2)}
+        if stage == "check":
+            return {k: round(float(v), 4) for k, v in result.items()}
+        return {}
+
+    def views(self, stage: str, result: Any) -> list[View]:
+        if stage == "segment":
+            clouds = [cloud_xyz_normals(o.cloud)[0] for o in result.objects]
+            labels = [o.label for o in result.objects]
+            return [View("clouds", "segmented objects", {"clouds": clouds, "labels": labels})]
+        if stage == "plan":
+            poses = pose_array_to_array(result["response"].trajectory)
+            way = pose_array_to_array(result["response"].reached_waypoints)
+            return [View("trajectory", "object trajectory", {"positions": poses[:, :3], "waypoints": way[:, :3],
+                                                             "cloud": result["points"]})]
+        if stage == "predict":
+            best = result["response"].heatmaps[0]
+            return [View("heatmap", "contact heatmap (best proposal)", {
+                "points": result["points"], "heat": np.asarray(best.contact, np.float64),
+                "contacts": np.array([[p.x, p.y, p.z] for p in best.contact_points]).reshape(-1, 3),
+                "forces": np.array([[f.x, f.y, f.z] for f in best.contact_forces]).reshape(-1, 3)})]
+        if stage == "refine":
+            r = result["response"]
+            points, _ = cloud_xyz_normals(result["object"].cloud)
+            palm = np.array([r.palm_pose.position.x, r.palm_pose.position.y, r.palm_pose.position.z])
+            return [View("grasp", "refined grasp", {
+                "points": points, "fingertips": np.array([[p.x, p.y, p.z] for p in r.fingertip_points]),
+                "forces": np.array([[f.x, f.y, f.z] for f in r.fingertip_forces]), "palm": palm,
+                "fingers": list(r.fingers)})]
+        return []
+
