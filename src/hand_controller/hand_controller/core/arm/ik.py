@@ -60,8 +60,8 @@ class IKConfig:
     orientation_tolerance_rad: float = math.radians(1.0)  # and orientation error ≤ this
     converge_position_m: float = 1e-5           # a seed stops iterating once both errors are below these
     converge_orientation_rad: float = 1e-5
-    max_iterations: int = 150                   # per seed
-    n_seeds: int = 24                           # the current configuration + random ones
+    max_iterations: int = 200                   # per seed
+    n_seeds: int = 32                           # the current configuration + random ones
     damping: float = 1e-6                       # λ₀
     damping_error_weight: float = 1e-2          # w in λ = λ₀ + w ‖e‖²
     max_step_rad: float = 0.4                   # largest joint change per iteration
