@@ -433,8 +433,9 @@ class ArmKinematics:
             pin.updateGeometryPlacements(self.model, self.data, self.geom_model, self.geom_data, q)
         if self._scene is not None and (scene if scene is not None else cfg.check_scene):
             for i in self._moved:
+                placement = self.geom_data.oMg[i]
                 obj = coal.CollisionObject(self.geom_model.geometryObjects[i].geometry,
-                                           coal.Transform3s(self.geom_data.oMg[i].homogeneous))
+                                           coal.Transform3s(placement.rotation, placement.translation))
                 result = coal.CollisionResult()
                 if coal.collide(obj, self._scene, self._scene_request, result):
                     found.append(Collision(self._geom_links[i], "scene"))
