@@ -57,6 +57,8 @@ KEYS = {
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
     "threadpoolctl": "pip:threadpoolctl",
+    "coal": "pip:coal",
+    "toppra": "pip:toppra",
 }
 STDLIB = set(sys.stdlib_module_names)
 

@@ -215,6 +215,13 @@ def time_parameterise(waypoints: np.ndarray, vmax: np.ndarray, amax: np.ndarray,
     positions[0], positions[-1] = w[0], w[-1]
     velocities = path(grid, 1) * sd[:, None]
     velocities[0] = velocities[-1] = 0.0
+    # TOPP-RA's collocation enforces the limits at the grid points up to its discretisation; the point velocities
+    # and the mean velocities between points (what validate_trajectory checks) are made to hold exactly by a
+    # uniform slow-down where they are over.
+    mean_v = np.abs(np.diff(positions, axis=0)) / np.diff(times)[:, None]
+    over = max(1.0, float((np.abs(velocities) / vmax).max()), float((mean_v / vmax).max()))
+    if over > 1.0:
+        times, velocities = times * over, velocities / over
     return times, positions, velocities, np.asarray(at)[kept_of]
 
 

@@ -326,7 +326,15 @@ class ArmKinematics:
             jac = pin.computeFrameJacobian(model, data, q, self._palm_fid, pin.LOCAL)[:, self._iv]
             jac = pin.Jlog6(i_m_d) @ jac
             lam = cfg.damping + cfg.damping_error_weight * float(err @ err)
-            dq = jac.T @ np.linalg.solve(jac @ jac.T + lam * np.eye(6), err)
+            q_arm = q[self._iq]
+            free = np.ones(len(q_arm), dtype=bool)
+            for _ in range(3):  # joints at a limit that the step pushes further out leave the Jacobian
+                jf = jac * free
+                dq = jf.T @ np.linalg.solve(jf @ jf.T + lam * np.eye(6), err)
+                pinned = ((q_arm <= self.lower + 1e-9) & (dq < 0)) | ((q_arm >= self.upper - 1e-9) & (dq > 0))
+                if not (pinned & free).any():
+                    break
+                free &= ~pinned
             biggest = float(np.abs(dq).max())
             if biggest > cfg.max_step_rad:
                 dq *= cfg.max_step_rad / biggest

@@ -1,0 +1,246 @@
+"""Grasp execution plans (hand_controller.core.arm.execution) and their ExecuteGrasp / JointTrajectory mapping
+(hand_controller.messages): phases continuous and at rest at their ends, within the velocity limits, accepted by
+validate_trajectory, the grasp held relative to the object along the follow phase, errors with their codes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import Pose
+
+from contact_common.conversions import array_to_pose_array
+from contact_common.errors import ContactError, error_code
+from contact_interfaces.action import ExecuteGrasp
+from hand_controller.core.arm.execution import (
+    PHASES,
+    ExecutionConfig,
+    GraspExecutionPlanner,
+    GraspExecutionRequest,
+    matrix_to_pose,
+    pose_to_matrix,
+    time_parameterise,
+)
+from hand_controller.core.arm.ik import ArmKinematics
+from hand_controller.core.trajectory import validate_trajectory
+from hand_controller.messages import (
+    execution_request_from_goal,
+    fill_execution_result,
+    joint_trajectory_from_message,
+    joint_trajectory_message,
+)
+
+GRASP_ARM = {"flexiv_leap": [0.0, -0.6, 0.0, 1.6, 0.0, 0.8, 0.0],
+             "movo": [-1.071, 1.039, -2.171, -1.8, 0.301, 1.0, 0.585]}
+
+
+def scenario(kin: ArmKinematics, arm_q, *, lift=0.1, shift=0.05, n=21, duration=2.0, torques=False):
+    """A grasp at the palm pose of ``arm_q``, the object 6-8 cm in front of the palm, lifted and shifted."""
+    q = kin.configuration({}, arm_q)
+    palm = kin.palm_pose(q)
+    obj0 = palm.copy()
+    obj0[:3, 3] += palm[:3, :3] @ np.array([0.05, -0.03, -0.06])
+    poses = []
+    for k in range(n):
+        t = obj0.copy()
+        t[2, 3] += lift * k / (n - 1)
+        t[0, 3] += shift * k / (n - 1)
+        poses.append(matrix_to_pose(t))
+    hand = {name: 0.3 for name in kin.hand_joint_names}
+    tau = np.full(len(hand), 0.1) if torques else np.array([])
+    return GraspExecutionRequest(kin.robot.name, kin.arm_group, matrix_to_pose(palm), hand, tau, matrix_to_pose(obj0),
+                                 np.array(poses), np.linspace(0.0, duration, n))
+
+
+@pytest.fixture(scope="module", params=[("flexiv_leap", ""), ("movo", "right")], ids=["rizon", "movo-right"])
+def planner(request) -> GraspExecutionPlanner:
+    robot, arm = request.param
+    return GraspExecutionPlanner(ArmKinematics(robot, arm))
+
+
+@pytest.fixture(scope="module")
+def rizon() -> GraspExecutionPlanner:
+    return GraspExecutionPlanner(ArmKinematics("flexiv_leap"))
+
+
+def start_state(planner: GraspExecutionPlanner) -> dict[str, float]:
+    return {n: 0.0 for n in planner.kin.joint_names} if planner.kin.robot.name == "flexiv_leap" else {}
+
+
+def test_phases_continuous_within_limits_and_valid(planner):
+    kin = planner.kin
+    request = scenario(kin, GRASP_ARM[kin.robot.name], torques=True)
+    state = start_state(planner)
+    plan = planner.plan(request, state)
+    assert plan.phase_names == list(PHASES)
+    q0 = kin.configuration(state)
+    np.testing.assert_allclose(plan.phases[0].arm.positions[0], kin.arm_positions(q0), atol=1e-12)
+    limits = kin.robot.limits
+    scale = planner.config.velocity_scale
+    for prev, phase in zip([None, *plan.phases[:-1]], plan.phases, strict=True):
+        for side in ("arm", "hand"):
+            traj = getattr(phase, side)
+            vmax = np.array([limits[n].velocity for n in traj.joint_names])
+            assert np.all(np.abs(traj.velocities) <= vmax * scale + 1e-9), (phase.name, side)
+            np.testing.assert_array_equal(traj.velocities[0], 0.0)
+            np.testing.assert_array_equal(traj.velocities[-1], 0.0)
+            assert traj.times[0] == 0.0 and np.all(np.diff(traj.times) > 0)
+            start = dict(zip(traj.joint_names, traj.positions[0], strict=True))
+            validate_trajectory(traj.joint_names, traj.points(), limits, kin.robot.groups[traj.controller], start)
+            if prev is not None:
+                np.testing.assert_allclose(traj.positions[0], getattr(prev, side).positions[-1], atol=1e-12,
+                                           err_msg=f"{phase.name} {side} does not start where {prev.name} ended")
+        assert phase.arm.duration_s == pytest.approx(phase.hand.duration_s), phase.name
+    close = plan.phase("close").hand
+    np.testing.assert_allclose(close.positions[-1], 0.3)
+    np.testing.assert_allclose(close.efforts[-1], 0.1)
+    assert np.isnan(close.efforts[0]).all()
+    np.testing.assert_allclose(plan.phase("follow").hand.efforts, 0.1)
+    np.testing.assert_allclose(plan.phase("release").hand.positions[-1], planner.open_hand)
+
+
+def test_grasp_held_relative_to_the_object_along_follow(planner):
+    kin = planner.kin
+    request = scenario(kin, GRASP_ARM[kin.robot.name])
+    plan = planner.plan(request, start_state(planner))
+    follow = plan.phase("follow").arm
+    rel = np.linalg.inv(pose_to_matrix(request.object_start_pose)) @ pose_to_matrix(request.palm_pose)
+    assert len(follow.waypoint_indices) == len(request.object_trajectory)
+    for pose, index in zip(request.object_trajectory, follow.waypoint_indices, strict=True):
+        want = pose_to_matrix(pose) @ rel
+        got = kin.palm_pose(kin.configuration({}, follow.positions[index]))
+        assert np.linalg.norm(got[:3, 3] - want[:3, 3]) <= 2e-3
+        cos = (np.trace(got[:3, :3].T @ want[:3, :3]) - 1) / 2
+        assert math.acos(min(1.0, cos)) <= math.radians(1.0)
+    assert follow.duration_s >= request.time_from_start[-1] - 1e-9  # never faster than the planned object motion
+    # approach: the palm ends at the grasp pose, starts approach distance back along the approach direction
+    approach = plan.phase("approach").arm
+    end = kin.palm_pose(kin.configuration({}, approach.positions[-1]))
+    start = kin.palm_pose(kin.configuration({}, approach.positions[0]))
+    palm = pose_to_matrix(request.palm_pose)
+    assert np.linalg.norm(end[:3, 3] - palm[:3, 3]) <= 2e-3
+    expected = palm[:3, 3] - planner.config.default_approach_distance_m * (palm[:3, :3] @ plan.approach_direction)
+    assert np.linalg.norm(start[:3, 3] - expected) <= 2e-3
+
+
+def test_empty_object_trajectory_lifts(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    request = GraspExecutionRequest(**{**request.__dict__, "object_trajectory": np.zeros((0, 7)),
+                                       "time_from_start": np.zeros(0)})
+    plan = rizon.plan(request, start_state(rizon))
+    follow = plan.phase("follow").arm
+    a = rizon.kin.palm_pose(rizon.kin.configuration({}, follow.positions[0]))
+    b = rizon.kin.palm_pose(rizon.kin.configuration({}, follow.positions[-1]))
+    np.testing.assert_allclose(b[:3, 3] - a[:3, 3], [0.0, 0.0, rizon.config.lift_height_m], atol=2e-3)
+
+
+def test_unfollowable_path_names_the_waypoint(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], shift=3.0, n=301, duration=10.0)
+    with pytest.raises(ContactError) as err:
+        rizon.plan(request, start_state(rizon))
+    assert err.value.code == error_code("TRAJECTORY_INFEASIBLE")
+    assert "follow: waypoint" in err.value.message
+    index = int(err.value.message.split("follow: waypoint ")[1].split(":")[0])
+    assert 0 < index < 301
+
+
+def test_unreachable_grasp_and_bad_input(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    far = request.palm_pose.copy()
+    far[:3] += [3.0, 0.0, 0.0]
+    with pytest.raises(ContactError) as err:
+        rizon.plan(GraspExecutionRequest(**{**request.__dict__, "palm_pose": far}), start_state(rizon))
+    assert err.value.code == error_code("ARM_UNREACHABLE")
+    bad = [
+        {"hand_joints": {n: 0.3 for n in rizon.kin.hand_joint_names[1:]}},
+        {"hand_joints": {**request.hand_joints, "bogus": 0.0}},
+        {"hand_joints": {**request.hand_joints, "0": 99.0}},
+        {"joint_torques": np.ones(3)},
+        {"joint_torques": np.full(16, 1e3)},
+        {"palm_pose": np.r_[request.palm_pose[:3], 0.0, 0.0, 0.0, 2.0]},
+        {"object_start_pose": np.full(7, np.nan)},
+        {"time_from_start": np.zeros(2)},
+        {"approach_distance_m": -0.1},
+    ]
+    for change in bad:
+        with pytest.raises(ContactError) as err:
+            rizon.plan(GraspExecutionRequest(**{**request.__dict__, **change}), start_state(rizon))
+        assert err.value.code == error_code("INVALID_INPUT"), change
+
+
+def test_approach_into_the_scene_is_in_collision(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    palm = pose_to_matrix(request.palm_pose)
+    wall = palm[:3, 3] + np.random.default_rng(0).normal(scale=0.01, size=(200, 3))  # around the grasp palm
+    with pytest.raises(ContactError) as err:
+        rizon.plan(request, start_state(rizon), scene_points=wall)
+    assert err.value.code == error_code("IN_COLLISION")
+    rizon.kin.set_scene(None)
+
+
+def test_time_parameterisation_respects_limits():
+    waypoints = np.array([[0.0, 0.0], [0.4, -0.2], [1.0, 0.3], [1.0, 0.3], [0.5, 0.5]])
+    vmax, amax = np.array([0.5, 0.8]), np.array([1.0, 2.0])
+    times, pos, vel, at = time_parameterise(waypoints, vmax, amax, 0.01)
+    assert np.all(np.abs(vel) <= vmax + 1e-9)
+    np.testing.assert_allclose(pos[at], waypoints, atol=1e-9)
+    acc = np.diff(vel, axis=0) / np.diff(times)[:, None]
+    assert np.all(np.abs(acc) <= amax * 1.05)
+    assert times[-1] >= 1.5 / 0.5 - 1e-9  # joint 0 travels 0.4 + 0.6 + 0.5 rad at <= 0.5 rad/s
+
+
+def test_execute_grasp_goal_and_result_mapping(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], torques=True)
+    goal = ExecuteGrasp.Goal()
+    goal.header.frame_id = "base_link"
+    goal.robot, goal.arm = "flexiv_leap", ""
+
+    def pose_msg(p):
+        m = Pose()
+        m.position.x, m.position.y, m.position.z = map(float, p[:3])
+        m.orientation.x, m.orientation.y, m.orientation.z, m.orientation.w = map(float, p[3:])
+        return m
+
+    goal.palm_pose = pose_msg(request.palm_pose)
+    goal.object_start_pose = pose_msg(request.object_start_pose)
+    goal.hand_joints.name = list(request.hand_joints)
+    goal.hand_joints.position = list(request.hand_joints.values())
+    goal.joint_torques = request.joint_torques.tolist()
+    goal.object_trajectory = array_to_pose_array(request.object_trajectory, "base_link", 0)
+    goal.time_from_start = request.time_from_start.tolist()
+    goal.dry_run = True
+    core = execution_request_from_goal(goal)
+    np.testing.assert_allclose(core.palm_pose, request.palm_pose)
+    np.testing.assert_allclose(np.abs(core.object_trajectory[:, 3:]), np.abs(request.object_trajectory[:, 3:]),
+                               atol=1e-12)
+    assert core.dry_run and core.hand_joints == request.hand_joints and core.frame_id == "base_link"
+    plan = rizon.plan(core, start_state(rizon))
+    result = fill_execution_result(ExecuteGrasp.Result(), plan, "base_link")
+    assert result.phases == list(PHASES)
+    assert len(result.arm_trajectories) == len(result.hand_trajectories) == len(PHASES)
+    for phase, msg in zip(plan.phases, result.arm_trajectories, strict=True):
+        back = joint_trajectory_from_message(msg, phase.arm.controller)
+        np.testing.assert_allclose(back.times, phase.arm.times, atol=1e-9)
+        np.testing.assert_allclose(back.positions, phase.arm.positions)
+        np.testing.assert_allclose(back.velocities, phase.arm.velocities)
+        validate_trajectory(msg.joint_names, msg.points, rizon.kin.robot.limits,
+                            rizon.kin.robot.groups["arm_controller"])
+    close = joint_trajectory_message(plan.phase("close").hand)
+    assert len(close.points[0].effort) == 0 and list(close.points[-1].effort) == pytest.approx([0.1] * 16)
+    goal.object_trajectory.header.frame_id = "world"
+    with pytest.raises(ContactError) as err:
+        execution_request_from_goal(goal)
+    assert err.value.code == error_code("UNKNOWN_FRAME")
+
+
+def test_config_slower_velocity_scale_gives_slower_phases(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    slow = GraspExecutionPlanner(rizon.kin, ExecutionConfig(velocity_scale=0.25))
+    fast_plan = rizon.plan(request, start_state(rizon))
+    slow_plan = slow.plan(request, start_state(rizon))
+    slow_pre, fast_pre = slow_plan.phase("pre_grasp").arm, fast_plan.phase("pre_grasp").arm
+    assert slow_pre.duration_s > fast_pre.duration_s * 1.3  # half the velocity, the same acceleration
+    vmax = np.array([rizon.kin.robot.limits[n].velocity for n in slow_pre.joint_names])
+    assert np.all(np.abs(slow_pre.velocities) <= 0.25 * vmax + 1e-9)
+    assert np.abs(fast_pre.velocities / vmax).max() > 0.25  # the fast plan does use more
