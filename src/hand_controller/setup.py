@@ -23,6 +23,7 @@ setup(
     entry_points={
         "console_scripts": [
             "driver_node = hand_controller.nodes.driver:main",
+            "grasp_executor_node = hand_controller.nodes.grasp_executor:main",
         ],
     },
 )

@@ -66,8 +66,10 @@ def seconds_to_duration(t: float) -> Duration:
     return Duration(sec=int(sec), nanosec=nanosec)
 
 
-def joint_trajectory_message(traj: JointTrajectoryData | None, frame_id: str = "") -> JointTrajectory:
-    """Core trajectory → ``trajectory_msgs/JointTrajectory`` (header stamp 0 = start on receipt; None → empty)."""
+def joint_trajectory_message(traj: JointTrajectoryData | None, frame_id: str = "", *, time_offset_s: float = 0.0,
+                             with_efforts: bool = True) -> JointTrajectory:
+    """Core trajectory → ``trajectory_msgs/JointTrajectory`` (header stamp 0 = start on receipt; None → empty);
+    ``time_offset_s`` is added to every point's time, ``with_efforts=False`` leaves the efforts out."""
     msg = JointTrajectory()
     msg.header.frame_id = frame_id
     if traj is None:
@@ -77,9 +79,9 @@ def joint_trajectory_message(traj: JointTrajectoryData | None, frame_id: str = "
         point = JointTrajectoryPoint()
         point.positions = [float(v) for v in traj.positions[i]]
         point.velocities = [float(v) for v in traj.velocities[i]]
-        if traj.efforts is not None and not np.isnan(traj.efforts[i]).all():
+        if with_efforts and traj.efforts is not None and not np.isnan(traj.efforts[i]).all():
             point.effort = [float(v) for v in traj.efforts[i]]
-        point.time_from_start = seconds_to_duration(float(traj.times[i]))
+        point.time_from_start = seconds_to_duration(float(traj.times[i]) + time_offset_s)
         msg.points.append(point)
     return msg
 
