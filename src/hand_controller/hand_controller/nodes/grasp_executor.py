@@ -80,7 +80,7 @@ class GraspExecutorNode(Node):
         self.state: dict[str, float] = {}
         self.scene = None
         robot, prefix = self.planners[""].kin.robot, str(self.p["drivers_namespace"]).rstrip("/")
-        self.clients = {c: ActionClient(self, FollowJointTrajectory, f"{prefix}/{c}/follow_joint_trajectory"
+        self.fjt_clients = {c: ActionClient(self, FollowJointTrajectory, f"{prefix}/{c}/follow_joint_trajectory"
                                         if prefix else f"{c}/follow_joint_trajectory")
                         for c in (*robot.end_effectors, *robot.fingertips)}
         declared_subscription(self, INTERFACE, "joint_states", JointState, self._on_state)
@@ -129,7 +129,7 @@ class GraspExecutorNode(Node):
     async def _run_phase(self, phase: Any) -> None:
         sent = []
         for traj in (t for t in (phase.arm, phase.hand) if t is not None):
-            client = self.clients[traj.controller]
+            client = self.fjt_clients[traj.controller]
             if not client.server_is_ready():
                 raise ContactError("EXECUTION_FAILED", f"{phase.name}: no driver serves {traj.controller}")
             trajectory = joint_trajectory_message(traj, time_offset_s=float(self.p["start_delay_s"]),
