@@ -1,5 +1,6 @@
-"""Arm IK benchmark: random reachable and unreachable palm poses for the Rizon 4s (flexiv_leap, LEAP Hand on the
-flange) and both MOVO arms (KG-3 grippers), seeded. Prints a table, then one JSON line.
+"""Arm IK benchmark: random reachable and unreachable palm poses for the Rizon 4s (flexiv_leap and flexiv_allegro:
+the LEAP Hand or the Allegro on the flange) and both MOVO arms (KG-3 grippers), seeded. Prints a table, then one
+JSON line.
 
 Reachable targets: arm configurations drawn uniformly within the joint limits (the rest of the robot at the
 description's default pose), kept when collision-free (self-collision; no scene), the hand root link's pose by
@@ -29,7 +30,7 @@ from tqdm import tqdm
 from contact_common.errors import ContactError, code_name
 from hand_controller.core.arm.ik import ArmKinematics, IKConfig
 
-ARMS = [("flexiv_leap", ""), ("movo", "left"), ("movo", "right")]
+ARMS = [("flexiv_leap", ""), ("flexiv_allegro", ""), ("movo", "left"), ("movo", "right")]
 
 
 def reachable_targets(kin: ArmKinematics, n: int, rng: np.random.Generator) -> list[np.ndarray]:
