@@ -37,6 +37,7 @@ KEYS = {
     "numba": "python3-numba",
     "matplotlib": "python3-matplotlib",
     "tqdm": "python3-tqdm",
+    "rich": "python3-rich",
     "cv2": "python3-opencv",
     "open3d": "python3-open3d",
     "pytest": "python3-pytest",
@@ -57,6 +58,8 @@ KEYS = {
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
     "threadpoolctl": "pip:threadpoolctl",
+    "coal": "pip:coal",
+    "toppra": "pip:toppra",
     "pydantic": "pip:pydantic",
     "requests": "python3-requests",
 }

@@ -25,6 +25,8 @@ setup(
         "console_scripts": [
             "object_planner_node = contact_planner.nodes.object_planner:main",
             "task_decomposer_node = contact_planner.nodes.task_decomposer:main",
+            "task_runner_node = contact_planner.nodes.task_runner:main",
+            "contact_task = contact_planner.task_cli:main",
         ],
     },
 )
