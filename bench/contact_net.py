@@ -72,7 +72,7 @@ def median_ms(fn, repeats: int, warmup: int = 3) -> float:
 
 def hand_cloud_or_standin(name: str) -> tuple[np.ndarray, str]:
     try:
-        from contact_net.core.hands import hand_cloud
+        from contact_net.core.hand_clouds import hand_cloud
 
         return np.asarray(hand_cloud(name), np.float32), name
     except Exception:  # noqa: BLE001 - any failure: fall back to the stand-in (latency does not depend on it)

@@ -10,7 +10,11 @@
   <license>Apache-2.0</license>
 
   <exec_depend>python3-numpy</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-open3d</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): trimesh -->
 
   <test_depend>python3-pytest</test_depend>
 

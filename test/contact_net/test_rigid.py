@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 from scipy.spatial.transform import Rotation
 
-from contact_net.core import hands
+from contact_description import hands
 from contact_net.core.example import MAX_CONTACTS, Example, fit_rigid_transform
 from contact_net.core.record import Record
 from contact_net.core.synthesis import objects, rigid

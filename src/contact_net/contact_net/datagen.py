@@ -523,7 +523,7 @@ def config_from_args(args: argparse.Namespace) -> GenerateConfig:
                          plasticine_per_object=args.plasticine_per_object, rope_per_object=args.rope_per_object)
     if cfg.rigid:
         try:
-            from contact_net.core import hands as hand_models
+            from contact_description import hands as hand_models
         except ImportError:
             return cfg
         for hand in cfg.hands:

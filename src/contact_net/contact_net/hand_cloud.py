@@ -4,7 +4,7 @@
     contact_net hand-cloud my_hand --urdf my_hand.urdf --joint thumb_rot=0.3 --out hands/ --png hands/my_hand.png
     heatmap_node --ros-args -p hand_cloud_dir:=hands/          # the node now knows my_hand
 
-Built-in hands (``contact_net.core.hands``) use their own open pose and sampler. Any other hand is read from its
+Built-in hands (``contact_description.hands``) use their own open pose and sampler. Any other hand is read from its
 URDF: visual meshes (and boxes, cylinders, spheres) placed by forward kinematics (pinocchio) at the given joint
 values (default 0, clamped into the limits), sampled area-weighted, thinned by farthest-point sampling to
 ``--points``. Positions in metres in the URDF's root frame; normals outward. The file is ``(N, 6)`` float32.
@@ -19,7 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.hands import hand_cloud, link_visuals
+from contact_description.hands import link_visuals
+from contact_net.core.hand_clouds import hand_cloud
 from contact_net.core.surface import farthest_point_sampling
 
 

@@ -47,7 +47,7 @@ class Example:
     """A fully derived example (what the network trains on)."""
 
     object_type: str  # one of OBJECT_TYPES
-    hand: str  # hand name in contact_net.core.hands (its cloud is looked up by name)
+    hand: str  # hand name in contact_description.hands (its cloud is looked up by name)
     points: np.ndarray  # (N, 3) float32, metres, object frame
     normals: np.ndarray  # (N, 3) float32, unit, outward
     region_id: np.ndarray  # (N,) int16, K-means region of each point (-1 = none)

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 
 from contact_net.core.example import Example
-from contact_net.core.hands import hand_cloud
+from contact_net.core.hand_clouds import hand_cloud
 from contact_net.core.network.config import NetConfig, TrainConfig
 
 HandCloudFn = Callable[[str], np.ndarray]
@@ -17,7 +17,7 @@ PER_POINT_FIELDS = ("points", "normals", "region_id", "region_mask", "motion", "
 
 
 def default_hand_cloud(name: str) -> np.ndarray:
-    """The (2048, 6) cloud of a named hand (``contact_net.core.hands``)."""
+    """The (2048, 6) cloud of a named hand (``contact_description.hands``)."""
     return np.asarray(hand_cloud(name), dtype=np.float32)
 
 

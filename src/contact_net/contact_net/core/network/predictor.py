@@ -216,7 +216,7 @@ def shipped_checkpoint() -> Path:
 
 def hand_cloud_lookup(extra_dir: str | Path | None = None) -> Callable[[str], np.ndarray]:
     """Name → (2048, 6) hand cloud: ``extra_dir/<name>.npy`` first (``contact_net hand-cloud --out``), then
-    :func:`contact_net.core.hands.hand_cloud`. Raises ``KeyError`` for an unknown hand."""
+    :func:`contact_net.core.hand_clouds.hand_cloud`. Raises ``KeyError`` for an unknown hand."""
 
     def lookup(name: str) -> np.ndarray:
         if not name or "/" in name or name.startswith("."):
@@ -226,7 +226,7 @@ def hand_cloud_lookup(extra_dir: str | Path | None = None) -> Callable[[str], np
             if path.is_file():
                 return np.load(path)
         try:
-            from contact_net.core.hands import hand_cloud
+            from contact_net.core.hand_clouds import hand_cloud
         except ImportError as exc:  # the hands module is not there: only extra_dir hands are known
             raise KeyError(name) from exc
         try:

@@ -10,7 +10,7 @@ For one object (a recipe at a scale) and one hand, :func:`generate` repeats:
    of two prismatic jaws). The palm must not penetrate the object.
 2. **per-finger IK** towards nearby surface points: the contact targets ``p + r_tip n`` of the cloud that lie
    within ``reach_tol_m`` of the finger's precomputed workspace samples are tried in random order, each with
-   damped-least-squares IK (:func:`~contact_net.core.hands.solve_finger_ik`) from the nearest workspace sample;
+   damped-least-squares IK (:func:`~contact_description.hands.solve_finger_ik`) from the nearest workspace sample;
    a solution counts when its tip is within the IK tolerance (``max(ik_tol_m, ik_tol_spacing ×`` cloud point
    spacing``)``, which lets 1-DoF fingers, whose tips move on a curve, touch the nearest cloud point) and the
    finger's links do not penetrate the object.
@@ -32,7 +32,7 @@ collisions other than overlapping tips are not checked.
 
 Sharing: the object model (mesh, ray-casting scene, cloud, normals, regions, k-NN graph, inertia) is built
 once per (recipe, scale, cloud seed) and memoised in-process (:func:`object_model`); so is the hand
-(:func:`~contact_net.core.hands.load_hand`). :func:`derive` rebuilds an :class:`Example` from a record alone
+(:func:`~contact_description.hands.load_hand`). :func:`derive` rebuilds an :class:`Example` from a record alone
 through the same memoised object model.
 
 Frames: the object frame (origin at the centre of mass, metres); ``palm_pose`` is the hand's URDF root frame
@@ -50,9 +50,9 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial.transform import Rotation
 
+from contact_description.hands import load_hand, require_trainable, solve_finger_ik
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
-from contact_net.core.hands import load_hand, require_trainable, solve_finger_ik
 from contact_net.core.record import GenResult, Record
 from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
 from contact_net.core.synthesis.validate import RigidValidator
@@ -396,7 +396,7 @@ def generate(task: dict[str, Any]) -> GenResult:
     (``stats["gave_up"] = 1``) when ``give_up_after`` attempts kept nothing (an object the hand cannot grasp).
 
     Raises for evaluation objects (:class:`~contact_net.core.synthesis.objects.ReservedObjectError`) and
-    evaluation-only hands (:class:`~contact_net.core.hands.HandNotTrainable`); an object whose mesh or cloud
+    evaluation-only hands (:class:`~contact_description.hands.HandNotTrainable`); an object whose mesh or cloud
     cannot be made is reported as ``stats["object_rejected"] = 1``, no records.
     """
     from threadpoolctl import threadpool_limits

@@ -1,13 +1,12 @@
-"""contact_net.core.hands: hand models from URDF (joints and frames by name), open poses, the KG-3 hand-only URDF,
-the project's parallel gripper, hand clouds (deterministic, outward normals, cached), per-finger IK, and the
-Allegro hand reserved for evaluation."""
+"""contact_description.hands: hand models from URDF (joints and frames by name), open poses, the KG-3 hand-only
+URDF, the project's parallel gripper, per-finger IK, and the Allegro hand reserved for evaluation."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from contact_net.core import hands
+from contact_description import hands
 
 TRAINABLE = ("leap_hand", "kg3_gripper", "parallel_gripper")
 
@@ -71,35 +70,6 @@ def test_closing_moves_the_tips_along_the_approach(name):
         closed = finger.open_q + 0.5 * (finger.upper - finger.open_q)
         gain = (finger.tip_position(closed) - finger.tip_position(finger.open_q)) @ hand.approach
         assert gain > 0.005, finger.name
-
-
-@pytest.mark.parametrize("name", hands.HAND_NAMES)
-def test_hand_cloud_is_deterministic_with_outward_normals(name, tmp_path):
-    cloud = hands.hand_cloud(name, folder=tmp_path)
-    assert cloud.shape == (2048, 6) and cloud.dtype == np.float32 and np.isfinite(cloud).all()
-    assert np.allclose(np.linalg.norm(cloud[:, 3:], axis=1), 1.0, atol=1e-4)
-    assert len(list(tmp_path.glob(f"{name}-cloud-*.npy"))) == 1
-    assert np.array_equal(cloud, hands.hand_cloud(name, folder=tmp_path))  # cached
-    hand = hands.load_hand(name)
-    assert np.array_equal(cloud, hands._sample_hand_cloud(hand, 2048))  # and derivable from the URDF alone
-    # Outward: a ray leaving a point along its normal never starts inside the hand, so whatever it hits, it
-    # hits from the front (a back-face hit means the normal pointed into the surface).
-    import trimesh
-
-    from contact_net.core.surface import MeshScene
-
-    scene = MeshScene(trimesh.util.concatenate(hand.surface_meshes(hand.open_pose, skip=hand.spec.cloud_skip_links)))
-    p, n = cloud[:, :3].astype(np.float64), cloud[:, 3:].astype(np.float64)
-    tri, _ = scene.cast(p + 2e-4 * n, n)
-    hit = tri >= 0
-    assert np.mean(np.einsum("ij,ij->i", scene.face_normals[tri[hit]], n[hit]) > 0) < 0.05
-
-
-def test_hand_cloud_extents_match_the_reference(tmp_path):
-    leap = hands.hand_cloud("leap_hand", folder=tmp_path)[:, :3]
-    assert np.allclose(np.ptp(leap, axis=0), [0.24, 0.23, 0.06], atol=0.01)  # docs/REFERENCE.md §2.8
-    allegro = hands.hand_cloud("allegro_hand", folder=tmp_path)[:, :3]
-    assert sorted(np.ptp(allegro, axis=0)) == pytest.approx([0.07, 0.24, 0.25], abs=0.01)
 
 
 @pytest.mark.parametrize("name", TRAINABLE)
