@@ -1,0 +1,132 @@
+"""Finger assignment: which finger takes which contact, and the palm pose to start from.
+
+Every ordered choice of k fingers for the k contacts (k ≤ 4: 4, 12, 24 or 24 candidates for a four-fingered
+hand) is a candidate; contact i goes to finger ``fingers[i]``. Its initial root pose is a Kabsch fit (known
+correspondences, one SVD) of the hand's rest fingertips — the tip sphere centres with every joint at mid-range,
+as the reference fits them — onto the targets ``contact + tip_radius · outward normal``, plus one more
+correspondence: the palm centre onto a point as far out from the contacts as it is from the rest fingertips,
+along the contacts' mean outward normal (or away from the object's centroid), which keeps the palm outside the
+object and makes one or two contacts well posed.
+
+Candidates are scored without IK (cheap): agreement with the predicted heatmap — the mean heat (min-max
+normalised) at the cloud points nearest the fingertips each finger can reach (the nearest sample of its
+workspace table to its target) — minus the reachability error (distance from that sample to the target, per
+1 cm), minus the palm's penetration into the object (its collision spheres, per 5 mm), minus the fit's RMS (per
+2 cm). The best few get per-finger IK (:func:`contact_description.hands.solve_finger_ik`) and go to the
+refinement.
+"""
+
+from __future__ import annotations
+
+import itertools
+from dataclasses import dataclass
+
+import numpy as np
+
+from contact_description.hands import solve_finger_ik
+from hand_controller.core.grasp.cloud import ObjectCloud
+from hand_controller.core.grasp.model import GraspHand
+
+
+@dataclass
+class Candidate:
+    fingers: tuple[str, ...]  # finger per contact
+    root: np.ndarray  # (4, 4) root pose in the object frame
+    score: float
+    q: np.ndarray | None = None  # full configuration after per-finger IK
+    ik_error: np.ndarray | None = None  # (k,) tip-to-target distance after IK [m]
+
+
+def kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None) -> np.ndarray:
+    """The rigid transform (4, 4) minimising Σ w ‖T src − dst‖² (known correspondences)."""
+    w = np.ones(len(src)) if weights is None else np.asarray(weights, dtype=np.float64)
+    w = w / w.sum()
+    cs, cd = w @ src, w @ dst
+    h = (src - cs).T @ ((dst - cd) * w[:, None])
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
+    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
+    t = np.eye(4)
+    t[:3, :3], t[:3, 3] = r, cd - r @ cs
+    return t
+
+
+def palm_direction(cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray) -> np.ndarray:
+    """Unit direction from the contacts towards where the palm should be (object frame)."""
+    mean = outward.mean(axis=0)
+    if np.linalg.norm(mean) > 0.3:
+        return mean / np.linalg.norm(mean)
+    away = contacts.mean(axis=0) - cloud.centroid
+    if np.linalg.norm(away) > 0.2 * cloud.radius:
+        return away / np.linalg.norm(away)
+    # Contacts around the object: the palm on the side of the contacts' best-fit plane normal, or else up (+z).
+    if len(contacts) >= 3:
+        _, _, vt = np.linalg.svd(contacts - contacts.mean(axis=0))
+        d = vt[2] if vt[2] @ away >= 0 else -vt[2]
+        return d / np.linalg.norm(d)
+    side = np.cross(contacts[-1] - contacts[0], [0.0, 0.0, 1.0]) if len(contacts) > 1 else np.zeros(3)
+    if np.linalg.norm(side) < 1e-9:
+        return np.array([0.0, 0.0, 1.0])
+    perp = np.cross(side, contacts[-1] - contacts[0])
+    perp = perp if perp[2] >= 0 else -perp
+    return perp / np.linalg.norm(perp)
+
+
+def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray,
+               heat: np.ndarray | None, keep: int = 3) -> list[Candidate]:
+    """The ``keep`` best assignments, best first, each with its IK'd configuration. Deterministic."""
+    k = len(contacts)
+    targets = contacts + hand.tip_radius * outward
+    rest_q = hand.neutral_q(hand.mid_joints)
+    rest_tips = hand.tip_positions(rest_q)
+    palm = np.asarray(hand.hand.palm_center, dtype=np.float64)
+    reach = float(np.linalg.norm(palm - rest_tips.mean(axis=0)))
+    palm_target = targets.mean(axis=0) + reach * palm_direction(cloud, contacts, outward)
+    if heat is not None and len(heat):
+        h = np.asarray(heat, dtype=np.float64)
+        span = h.max() - h.min()
+        heat_n = (h - h.min()) / span if span > 1e-12 else np.ones_like(h)
+    else:
+        heat_n = None
+    palm_spheres = np.flatnonzero((hand.spheres.group < 0) & hand.spheres.object_check)
+    rest_centres = hand.sphere_centres(rest_q)[palm_spheres]
+    radii = hand.spheres.radius[palm_spheres]
+    out: list[Candidate] = []
+    names = hand.finger_names
+    for order in itertools.permutations(range(len(names)), k):
+        src = np.vstack([rest_tips[list(order)], palm])
+        dst = np.vstack([targets, palm_target])
+        t = kabsch(src, dst)
+        rms = float(np.sqrt(np.mean(np.sum((src @ t[:3, :3].T + t[:3, 3] - dst) ** 2, axis=1))))
+        inv_r, inv_t = t[:3, :3].T, -t[:3, :3].T @ t[:3, 3]
+        err, reached = [], []
+        for i, f in enumerate(order):
+            finger = hand.hand.fingers[names[f]]
+            local = inv_r @ targets[i] + inv_t
+            d, j = finger.workspace_tree.query(local)
+            err.append(d)
+            reached.append(t[:3, :3] @ finger.workspace_tips[int(j)] + t[:3, 3])
+        score = -float(np.mean(err)) / 0.01 - rms / 0.02
+        if heat_n is not None:
+            idx, _, _ = cloud.query(np.array(reached))
+            score += float(heat_n[idx].mean())
+        if len(palm_spheres):
+            _, _, s = cloud.query(rest_centres @ t[:3, :3].T + t[:3, 3])
+            score -= float(np.max(np.maximum(radii - s, 0.0))) / 0.005
+        out.append(Candidate(tuple(names[f] for f in order), t, score))
+    out.sort(key=lambda c: -c.score)  # stable: equal scores keep the enumeration order
+    best = out[:keep]
+    for c in best:
+        c.q, c.ik_error = initial_configuration(hand, c, targets)
+    return best
+
+
+def initial_configuration(hand: GraspHand, cand: Candidate, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Root at the candidate's pose, assigned fingers by IK onto their targets, the others at the open pose."""
+    q = hand.pose_q(cand.root, hand.open_joints.copy())
+    inv_r, inv_t = cand.root[:3, :3].T, -cand.root[:3, :3].T @ cand.root[:3, 3]
+    errors = np.zeros(len(targets))
+    for i, name in enumerate(cand.fingers):
+        sol, errors[i] = solve_finger_ik(hand.hand, name, inv_r @ targets[i] + inv_t)
+        q[hand.finger_q[name]] = sol
+    return q, errors

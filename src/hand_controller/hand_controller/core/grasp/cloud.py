@@ -1,0 +1,51 @@
+"""The object as refinement sees it: a point cloud with outward normals, a KD-tree (scipy) and the nearest-point
+signed distance. Object frame, metres.
+
+Signed distance of a point x: with p₀ the nearest cloud point and n its *inward* normal, ``s = (p₀ − x) · n``
+(positive outside, negative inside): exact above a flat patch whatever the sampling, and the reference's
+definition up to its sign convention (docs/REFERENCE.md §3.5). Curvature at a point (for the contact-frame
+derivatives): the tangent-plane shape operator fitted by least squares to the normals of its neighbours.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy.spatial import cKDTree
+
+
+class ObjectCloud:
+    def __init__(self, points: np.ndarray, outward_normals: np.ndarray, neighbours: int = 12) -> None:
+        self.points = np.ascontiguousarray(points, dtype=np.float64)
+        n = np.asarray(outward_normals, dtype=np.float64)
+        self.inward = -n / np.linalg.norm(n, axis=1, keepdims=True)
+        self.tree = cKDTree(self.points)
+        self.centroid = self.points.mean(axis=0)
+        self.radius = float(np.max(np.linalg.norm(self.points - self.centroid, axis=1)))
+        d, _ = self.tree.query(self.points, k=2)
+        self.spacing = float(np.median(d[:, 1]))
+        self.neighbours = min(neighbours, len(self.points))
+        self._shape: dict[int, np.ndarray] = {}
+
+    def query(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """For points ``x (m, 3)``: nearest cloud index (m,), its inward normal (m, 3), signed distance (m,)."""
+        _, idx = self.tree.query(x)
+        n = self.inward[idx]
+        s = np.einsum("ij,ij->i", self.points[idx] - x, n)
+        return idx, n, s
+
+    def shape_operator(self, i: int) -> np.ndarray:
+        """(3, 3) K with dn_inward ≈ K dc for a tangential move dc at cloud point ``i`` (K = P K P, symmetric)."""
+        if i not in self._shape:
+            _, nb = self.tree.query(self.points[i], k=self.neighbours)
+            n0 = self.inward[i]
+            proj = np.eye(3) - np.outer(n0, n0)
+            dp = (self.points[nb] - self.points[i]) @ proj
+            dn = (self.inward[nb] - n0) @ proj
+            keep = (self.inward[nb] @ n0) > 0.5  # neighbours on the same face (not across an edge)
+            k = np.zeros((3, 3))
+            if keep.sum() >= 3:
+                sol, *_ = np.linalg.lstsq(dp[keep], dn[keep], rcond=None)
+                k = 0.5 * (sol + sol.T)
+                k = proj @ k @ proj
+            self._shape[i] = k
+        return self._shape[i]
