@@ -34,7 +34,7 @@ import numpy as np
 
 from contact_common.errors import ContactError
 from contact_description.hands import HAND_NAMES
-from hand_controller.core.grasp.assignment import Candidate, candidates
+from hand_controller.core.grasp.assignment import Candidate, candidates, initial_configuration
 from hand_controller.core.grasp.cloud import ObjectCloud
 from hand_controller.core.grasp.model import GraspHand, grasp_hand
 from hand_controller.core.grasp.refine import Outcome, Problem, RefineConfig, State, refine
@@ -178,6 +178,8 @@ def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidat
     best: tuple[float, Outcome, Candidate] | None = None
     for cand in cands:
         problem = Problem(v.hand, v.cloud, cand.fingers, v.unit_wrench, v.friction, v.length_scale, cfg)
+        if req.method != "baseline":
+            initial_configuration(v.hand, cand, v.contacts + v.hand.tip_radius * v.outward)
         if req.method == "wbr":
             out = refine(problem, cand.q)
         elif req.method == "no_wbr":
@@ -218,7 +220,7 @@ def close_fingers(problem: Problem, cand: Candidate, steps: int = 50) -> np.ndar
                 closed[qi] = hand.upper[j] if gain[vi] > 0 else hand.lower[j]
     moving = {name: True for name in cand.fingers}
     current = q.copy()
-    lo, hi = hand.band
+    hi = hand.band[1]
     group = hand.spheres.group
     for step in range(1, steps + 1):
         trial = current.copy()

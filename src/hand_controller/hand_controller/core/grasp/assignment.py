@@ -74,7 +74,8 @@ def palm_direction(cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray
 
 def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray,
                heat: np.ndarray | None, keep: int = 3) -> list[Candidate]:
-    """The ``keep`` best assignments, best first, each with its IK'd configuration. Deterministic."""
+    """The ``keep`` best assignments, best first (their configurations: :func:`initial_configuration`, computed
+    by the caller when it needs them). Deterministic."""
     k = len(contacts)
     targets = contacts + hand.tip_radius * outward
     rest_q = hand.neutral_q(hand.mid_joints)
@@ -91,42 +92,51 @@ def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outwar
     palm_spheres = np.flatnonzero((hand.spheres.group < 0) & hand.spheres.object_check)
     rest_centres = hand.sphere_centres(rest_q)[palm_spheres]
     radii = hand.spheres.radius[palm_spheres]
-    out: list[Candidate] = []
     names = hand.finger_names
-    for order in itertools.permutations(range(len(names)), k):
+    orders = list(itertools.permutations(range(len(names)), k))
+    dst = np.vstack([targets, palm_target])
+    poses = np.empty((len(orders), 4, 4))
+    rms = np.empty(len(orders))
+    for c, order in enumerate(orders):
         src = np.vstack([rest_tips[list(order)], palm])
-        dst = np.vstack([targets, palm_target])
-        t = kabsch(src, dst)
-        rms = float(np.sqrt(np.mean(np.sum((src @ t[:3, :3].T + t[:3, 3] - dst) ** 2, axis=1))))
-        inv_r, inv_t = t[:3, :3].T, -t[:3, :3].T @ t[:3, 3]
-        err, reached = [], []
-        for i, f in enumerate(order):
-            finger = hand.hand.fingers[names[f]]
-            local = inv_r @ targets[i] + inv_t
-            d, j = finger.workspace_tree.query(local)
-            err.append(d)
-            reached.append(t[:3, :3] @ finger.workspace_tips[int(j)] + t[:3, 3])
-        score = -float(np.mean(err)) / 0.01 - rms / 0.02
-        if heat_n is not None:
-            idx, _, _ = cloud.query(np.array(reached))
-            score += float(heat_n[idx].mean())
-        if len(palm_spheres):
-            _, _, s = cloud.query(rest_centres @ t[:3, :3].T + t[:3, 3])
-            score -= float(np.max(np.maximum(radii - s, 0.0))) / 0.005
-        out.append(Candidate(tuple(names[f] for f in order), t, score))
+        poses[c] = kabsch(src, dst)
+        rms[c] = np.sqrt(np.mean(np.sum((src @ poses[c, :3, :3].T + poses[c, :3, 3] - dst) ** 2, axis=1)))
+    rot, trans = poses[:, :3, :3], poses[:, :3, 3]
+    # Each contact's target in the root frame of every candidate: R^T (t - p).
+    local = np.einsum("cji,ckj->cki", rot, targets[None] - trans[:, None])  # (C, k, 3)
+    order_arr = np.array(orders)  # (C, k) finger index per contact
+    err = np.empty((len(orders), k))
+    reached = np.empty((len(orders), k, 3))
+    for f, name in enumerate(names):  # one workspace query per finger over all candidates
+        mask = order_arr == f
+        if not mask.any():
+            continue
+        finger = hand.hand.fingers[name]
+        d, j = finger.workspace_tree.query(local[mask])
+        err[mask] = d
+        reached[mask] = finger.workspace_tips[j]
+    reached_world = np.einsum("cij,ckj->cki", rot, reached) + trans[:, None]
+    score = -err.mean(axis=1) / 0.01 - rms / 0.02
+    if heat_n is not None:
+        idx, _, _ = cloud.query(reached_world.reshape(-1, 3))
+        score += heat_n[idx].reshape(len(orders), k).mean(axis=1)
+    if len(palm_spheres):
+        placed = np.einsum("cij,mj->cmi", rot, rest_centres) + trans[:, None]
+        _, _, sd = cloud.query(placed.reshape(-1, 3))
+        score -= np.max(np.maximum(radii[None] - sd.reshape(len(orders), -1), 0.0), axis=1) / 0.005
+    out = [Candidate(tuple(names[f] for f in order), poses[c], float(score[c])) for c, order in enumerate(orders)]
     out.sort(key=lambda c: -c.score)  # stable: equal scores keep the enumeration order
-    best = out[:keep]
-    for c in best:
-        c.q, c.ik_error = initial_configuration(hand, c, targets)
-    return best
+    return out[:keep]
 
 
 def initial_configuration(hand: GraspHand, cand: Candidate, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Root at the candidate's pose, assigned fingers by IK onto their targets, the others at the open pose."""
+    """Root at the candidate's pose, assigned fingers by IK onto their ``targets`` (fingertip sphere centres,
+    object frame), the others at the open pose: (q, IK error per contact [m]); also stored on ``cand``."""
     q = hand.pose_q(cand.root, hand.open_joints.copy())
     inv_r, inv_t = cand.root[:3, :3].T, -cand.root[:3, :3].T @ cand.root[:3, 3]
     errors = np.zeros(len(targets))
     for i, name in enumerate(cand.fingers):
         sol, errors[i] = solve_finger_ik(hand.hand, name, inv_r @ targets[i] + inv_t)
         q[hand.finger_q[name]] = sol
+    cand.q, cand.ik_error = q, errors
     return q, errors

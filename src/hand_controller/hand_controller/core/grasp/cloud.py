@@ -21,8 +21,9 @@ class ObjectCloud:
         self.tree = cKDTree(self.points)
         self.centroid = self.points.mean(axis=0)
         self.radius = float(np.max(np.linalg.norm(self.points - self.centroid, axis=1)))
-        d, _ = self.tree.query(self.points, k=2)
-        self.spacing = float(np.median(d[:, 1]))
+        sub = self.points[:: max(1, len(self.points) // 256)]
+        d, _ = self.tree.query(sub, k=2)
+        self.spacing = float(np.median(d[:, 1]))  # typical nearest-neighbour distance (from ≤ 256 points)
         self.neighbours = min(neighbours, len(self.points))
         self._shape: dict[int, np.ndarray] = {}
 

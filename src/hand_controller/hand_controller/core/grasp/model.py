@@ -105,8 +105,6 @@ class GraspHand:
         model = self.model
         link_group: dict[str, int] = {}
         for i, f in enumerate(self.hand.spec.fingers):
-            fr = model.getFrameId(f.tip_frame)
-            jid = model.frames[fr].parentJoint
             # Every link moved by one of this finger's joints (body frames below its first joint).
             finger_joints = {model.getJointId(j) for j in f.joints}
             for frame in model.frames:
@@ -118,7 +116,6 @@ class GraspHand:
                         link_group[frame.name] = i
                         break
                     j = model.parents[j]
-            del jid
         tip_links = {self._link_of(f.tip_frame) for f in self.hand.spec.fingers}
         frames, offsets, radii, groups, check, links = [], [], [], [], [], []
         for link, meshes in sorted(self.hand.visuals.items()):

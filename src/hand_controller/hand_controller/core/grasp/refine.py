@@ -51,14 +51,17 @@ class RefineConfig:
     step_joint: float = 0.1  # |dq| bound: joints and root rotation [rad]
     step_root_m: float = 0.02  # root translation [m]
     sigma_wrench: float = 0.02
-    sigma_distance_m: float = 0.001
-    sigma_penetration_m: float = 0.0005
+    sigma_distance_m: float = 0.002
+    sigma_penetration_m: float = 0.002
     reg_q: float = 0.05
-    reg_force: float = 1e-4
-    collision_margin_m: float = 0.01  # spheres nearer than r + this get a non-penetration row
+    reg_force: float = 1e-3
+    collision_margin_m: float = 0.005  # spheres nearer than r + this get a non-penetration row
     self_margin_m: float = 0.02  # finger sphere pairs nearer than r_a + r_b + this get a row
     self_clearance_m: float = 0.003
+    pairs_per_finger_pair: int = 3  # finger-finger rows: the closest sphere pairs of each pair of fingers
+    slack_m: float = 1e-4  # the hard rows allow this much worsening per step (dq = 0 strictly feasible)
     solver: str = "daqp"
+    fallback_solvers: tuple[str, ...] = ("proxqp",)  # tried in turn when the first fails
 
 
 @dataclass
@@ -178,26 +181,39 @@ class Problem:
         g_rows, h_rows = [], []
         if len(ch):  # nᵀJ dq ≤ s − min(s, r)
             g_rows.append(np.hstack([nJ, np.zeros((len(ch), k * nf))]))
-            h_rows.append(s - np.minimum(s, r))
+            h_rows.append(s - np.minimum(s, r) + cfg.slack_m)
         # Finger-finger clearance.
         pa, pb = hand.pairs[:, 0], hand.pairs[:, 1]
         delta = st.centres[pa] - st.centres[pb]
         dist = np.linalg.norm(delta, axis=1)
         need = hand.spheres.radius[pa] + hand.spheres.radius[pb]
         close = dist < need + cfg.self_margin_m
+        if close.sum() > 0:  # per pair of fingers, only its closest sphere pairs (the others are shadowed)
+            gap = dist - need
+            ga, gb = hand.spheres.group[pa], hand.spheres.group[pb]
+            key = np.where(close, ga * 64 + gb, -1)
+            order = np.lexsort((gap, key))
+            ranked = np.zeros(len(key), dtype=int)
+            first = np.r_[True, key[order][1:] != key[order][:-1]]
+            start = np.maximum.accumulate(np.where(first, np.arange(len(order)), 0))
+            ranked[order] = np.arange(len(order)) - start
+            close &= ranked < cfg.pairs_per_finger_pair
         if close.any():
             u = delta[close] / np.maximum(dist[close, None], 1e-9)
             jrel = st.jac[pa[close]] - st.jac[pb[close]]
             uj = np.einsum("mi,mij->mj", u, jrel)  # d(dist) = uᵀ (Ja − Jb) dq ≥ min(dist, need + clearance) − dist
             lim = np.minimum(dist[close], need[close] + cfg.self_clearance_m) - dist[close]
             g_rows.append(np.hstack([-uj, np.zeros((close.sum(), k * nf))]))
-            h_rows.append(-lim)
+            h_rows.append(cfg.slack_m - lim)
         # Normal-force bounds: f_min ≤ Σ λ ≤ f_max per contact.
         sel = np.zeros((k, nx))
         for i in range(k):
             sel[i, nv + i * nf:nv + (i + 1) * nf] = 1.0
-        g_rows += [sel, -sel]
-        h_rows += [np.full(k, cfg.f_max), np.full(k, -cfg.f_min)]
+        g_rows.append(sel)
+        h_rows.append(np.full(k, cfg.f_max))
+        if cfg.f_min > 0:
+            g_rows.append(-sel)
+            h_rows.append(np.full(k, -cfg.f_min))
         g_mat = np.vstack(g_rows)
         h_vec = np.concatenate(h_rows)
         lb = np.zeros(nx)
@@ -208,8 +224,15 @@ class Problem:
         lb[6:nv] = np.maximum(lb[6:nv], np.minimum(hand.lower - joints, 0.0))
         ub[6:nv] = np.minimum(ub[6:nv], np.maximum(hand.upper - joints, 0.0))
         ub[nv:] = cfg.f_max
-        x = solve_qp(p_mat, q_vec, g_mat, h_vec, lb=lb, ub=ub, solver=cfg.solver)
-        return None if x is None else x[:nv]
+        for solver in (cfg.solver, *(s for s in cfg.fallback_solvers if s != cfg.solver)):
+            x = solve_qp(p_mat, q_vec, g_mat, h_vec, lb=lb, ub=ub, solver=solver, **_SOLVER_OPTIONS.get(solver, {}))
+            if x is not None and np.all(np.isfinite(x)):
+                return x[:nv]
+        return None
+
+
+# A failing DAQP solve otherwise runs to 10 000 active-set iterations (~0.5 s): give up early and fall back.
+_SOLVER_OPTIONS = {"daqp": {"iter_limit": 300}, "proxqp": {"max_iter": 300}}
 
 
 def _skew(v: np.ndarray) -> np.ndarray:
