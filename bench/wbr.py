@@ -14,12 +14,13 @@ best finger assignment's per-finger IK, at its Kabsch palm pose, brings every fi
 contact target (``contact + tip radius · normal``) — i.e. a hand pose near the network's contacts exists.
 
 Reference formulation (``--reference`` queries of LEAP, the first ones): the same loop (same geometry, same
-linearisation, same iterations as ``wbr`` took on that query, at least 1) with each iteration's two convex
+linearisation, same iterations as ``wbr``'s returned candidate took, at least 1) with each iteration's two convex
 programs built from scratch in cvxpy and solved as the original does — the force SOCP min ‖G f − w‖₂ over
 8-facet pyramids with bounded normal forces, then the step SOCP in (dq, df, slacks): ‖G(f + df) + D dq − w‖₂ +
 Σ |ŝ − s*| + 10 Σ slacks, pyramids on f + df, soft/hard non-penetration and finger-finger rows, joint limits,
 |dq| ≤ 0.1 (Clarabel; ECOS is no longer a cvxpy default). The speed ratio is its time per grasp over ``wbr``'s on
-the same queries, in the same run.
+the same queries, in the same run; it is conservative: ``wbr``'s time is the whole request (validation,
+assignment, every candidate tried), the reference's only its loop on the returned candidate.
 
 Timing: one thread (OMP/MKL/OpenBLAS and torch set to 1 before import), ``time.perf_counter`` around each
 ``refine_grasp`` call (the network's prediction not included).
@@ -99,7 +100,7 @@ def reference_refine(problem, q0: np.ndarray, iterations: int) -> dict:
             a = -_skew(fw) @ _skew(n) @ cloud.shape_operator(int(st.cloud_index[i])) @ jt
             d[:3] += a
             d[3:] += -_skew(fw) @ jt / problem.L + _skew(c) @ a
-        nj = np.einsum("ki,kij->kj", st.normals, st.tip_jac)
+        nj = -np.einsum("ki,kij->kj", st.sgrad[problem.tip_spheres], st.tip_jac)  # ds = −nj dq
         objective = cp.norm(g @ (f_val + df) + d @ dq - problem.w, 2) + cp.sum(
             cp.abs(st.distances - nj @ dq - problem.s_target)) / cfg.sigma_distance_m * cfg.sigma_wrench
         cons = [cp.abs(dq) <= cfg.step_joint, q[7:] + dq[6:] >= hand.lower, q[7:] + dq[6:] <= hand.upper]
@@ -110,7 +111,7 @@ def reference_refine(problem, q0: np.ndarray, iterations: int) -> dict:
         slacks = []
         for j in problem.checked:  # every checked sphere, one row each, as the original
             s, r = st.sdist[j], hand.spheres.radius[j]
-            row = st.snormal[j] @ st.jac[j]
+            row = -st.sgrad[j] @ st.jac[j]
             if hard or s >= r:
                 cons.append(s - row @ dq >= r)
             else:
@@ -196,6 +197,7 @@ def run(args) -> dict:
             t0 = time.perf_counter()
             res = refine_grasp(req)
             row[method] = {"success": res.success, "time_s": time.perf_counter() - t0, "iterations": res.iterations,
+                           "total_iterations": res.total_iterations, "candidates": res.candidates_tried,
                            "residual": res.wrench_residual, "penetration_m": res.max_penetration,
                            "status": res.status}
         # Reachability (see the module docstring).
@@ -234,14 +236,16 @@ def summarise(rows: list[dict], ref_rows: list[dict], args) -> dict:
         out[f"{hand}_reachable"] = len(reach)
         for method in METHODS:
             times = np.array([r[method]["time_s"] for r in hr]) * 1e3
-            its = [r[method]["iterations"] for r in hr]
+            its = [r[method]["total_iterations"] for r in hr]
             key = f"{hand}_{method}"
             out[f"{key}_success"] = float(np.mean([r[method]["success"] for r in hr])) if hr else float("nan")
             out[f"{key}_success_reachable"] = (float(np.mean([r[method]["success"] for r in reach])) if reach
                                                else float("nan"))
             out[f"{key}_median_ms"] = float(np.median(times)) if hr else float("nan")
             out[f"{key}_p95_ms"] = float(np.percentile(times, 95)) if hr else float("nan")
-            out[f"{key}_median_iterations"] = float(np.median(its)) if hr else float("nan")
+            out[f"{key}_median_iterations"] = float(np.median(its)) if hr else float("nan")  # all candidates
+            cands = [r[method]["candidates"] for r in hr]
+            out[f"{key}_mean_candidates"] = float(np.mean(cands)) if hr else float("nan")
             print(f"{hand:13s} {method:9s} {100 * out[key + '_success']:7.1f}% "
                   f"{100 * out[key + '_success_reachable']:11.1f}%  {out[key + '_median_ms']:9.1f} "
                   f"{out[key + '_p95_ms']:8.1f} {out[key + '_median_iterations']:10.1f}")

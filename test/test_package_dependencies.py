@@ -56,6 +56,7 @@ KEYS = {
     "manifold3d": "pip:manifold3d",
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
+    "qpsolvers": "pip:qpsolvers",
     "threadpoolctl": "pip:threadpoolctl",
 }
 STDLIB = set(sys.stdlib_module_names)

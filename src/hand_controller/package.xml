@@ -22,6 +22,11 @@
   <exec_depend>contact_description</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>dynamixel_sdk</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
+  <exec_depend>pinocchio</exec_depend>
+  <exec_depend>python3-scipy</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): qpsolvers, trimesh -->
+  <!-- The grasp QP's solvers behind qpsolvers (DAQP, ProxQP) are pip packages of requirements.txt too. -->
   <!-- Not declared: flexivrdk (Flexiv's RDK, for backend:=flexiv_rdk), installed by hand where Flexiv ships it;
        driver_node says so when it is missing. -->
 

@@ -102,3 +102,89 @@ def test_the_allegro_hand_is_evaluation_only():
         hands.require_trainable("allegro_hand")
     with pytest.raises(KeyError, match="unknown hand"):
         hands.require_trainable("shadow_hand")
+
+
+# ------------------------------------------------------------------------------------------ hand YAMLs
+
+
+def test_every_hand_comes_from_its_yaml():
+    import yaml
+
+    from contact_description.paths import hand_config_dirs
+
+    files = {p.stem: p for d in hand_config_dirs() if d.is_dir() for p in d.glob("*.yaml")}
+    assert set(hands.HAND_NAMES) == {"leap_hand", "allegro_hand", "kg3_gripper", "parallel_gripper"}
+    for name in hands.HAND_NAMES:
+        assert hands.HAND_SPECS[name] == hands.spec_from_dict(yaml.safe_load(files[name].read_text()))
+    assert "leap_hand_dynamixel" in files and "leap_hand_dynamixel" not in hands.HAND_SPECS  # the bus config
+    # The grippers have no Python of their own: the module never names them.
+    import inspect
+
+    source = inspect.getsource(hands).split('"""', 2)[2]  # past the module docstring
+    for word in ("kg3", "parallel", "gripper_finger", "leap", "allegro"):
+        assert word not in source.lower(), word
+
+
+def test_the_loader_is_strict():
+    import yaml
+
+    from contact_description.paths import hand_config_dirs
+
+    data = yaml.safe_load(next(d / "parallel_gripper.yaml" for d in hand_config_dirs()
+                               if (d / "parallel_gripper.yaml").is_file()).read_text())
+    with pytest.raises(ValueError, match="unknown keys"):
+        hands.spec_from_dict({**data, "tip_radius": 0.01})
+    with pytest.raises(ValueError, match="missing keys"):
+        hands.spec_from_dict({k: v for k, v in data.items() if k != "palm_frame"})
+    with pytest.raises(ValueError, match="unknown keys"):
+        hands.spec_from_dict({**data, "fingers": [{**data["fingers"][0], "tip": "x"}]})
+    with pytest.raises(ValueError, match="contact_band_m"):
+        hands.spec_from_dict({**data, "contact_band_m": [0.01, 0.0]})
+    with pytest.raises(ValueError, match="collision pair"):
+        hands.spec_from_dict({**data, "collision_pairs": [["left", "thumb"]]})
+
+
+def test_a_new_hand_needs_only_a_yaml(tmp_path):
+    """A gripper described by a YAML alone (here: the parallel gripper's under a new name, with overridden
+    collision spheres and its own contact band) is a full hand: model, fingers, IK (the refinement model of such
+    a hand: test/hand_controller/test_wbr.py)."""
+    import yaml
+
+    from contact_description.paths import hand_config_dirs
+
+    data = yaml.safe_load(next(d / "parallel_gripper.yaml" for d in hand_config_dirs()
+                               if (d / "parallel_gripper.yaml").is_file()).read_text())
+    data.update(name="yaml_only_gripper", contact_band_m=[0.0, 0.004],
+                collision_spheres={"base_link": [{"centre": [0.0, 0.0, 0.01], "radius": 0.02}]})
+    (tmp_path / "yaml_only_gripper.yaml").write_text(yaml.safe_dump(data))
+    specs = hands.load_hand_specs([tmp_path])
+    assert list(specs) == ["yaml_only_gripper"]
+    hand = hands.Hand(specs["yaml_only_gripper"])
+    assert set(hand.fingers) == {"left", "right"}
+    assert hand.spec.contact_band_m == (0.0, 0.004)
+    assert hand.spec.collision_spheres["base_link"] == (hands.SphereSpec((0.0, 0.0, 0.01), 0.02),)
+    _, err = hands.solve_finger_ik(hand, "left", hand.tip_positions(hand.open_pose)["left"])
+    assert err < 1e-6
+
+
+@pytest.mark.parametrize(("name", "robot"), [("leap_hand", "flexiv_leap"), ("allegro_hand", "flexiv_allegro"),
+                                             ("kg3_gripper", "movo")])
+def test_mount_transforms_come_from_the_robot_yamls(name, robot):
+    import yaml
+    from scipy.spatial.transform import Rotation
+
+    from contact_description.paths import config_path
+
+    t = hands.mount_transform(name, robot)
+    assert np.allclose(t[:3, :3] @ t[:3, :3].T, np.eye(3), atol=1e-9)
+    hand = hands.load_hand(name)
+    palm = t @ hand.frame_placements(hand.open_pose)[hand.model.getFrameId(hand.spec.palm_frame)]
+    config = yaml.safe_load(config_path(robot).read_text())
+    mount = next((p["mount"] for p in config["parts"] if p.get("root") == hand.spec.palm_frame and "mount" in p),
+                 None)
+    if mount is not None:  # the hand is its own part: its palm sits where the robot YAML mounts it
+        assert np.allclose(palm[:3, 3], mount["xyz"], atol=1e-9)
+        assert np.allclose(palm[:3, :3], Rotation.from_euler("xyz", mount.get("rpy", [0, 0, 0])).as_matrix(),
+                           atol=1e-9)
+    with pytest.raises(KeyError, match="no mount"):
+        hands.mount_transform(name, "no_such_robot")

@@ -1,25 +1,15 @@
 """Hand models built from URDF with pinocchio, shared by contact synthesis (contact_net) and grasp refinement
 (hand_controller); joints and frames always by name.
 
-Hands (:data:`HAND_SPECS`):
+Hands (:data:`HAND_SPECS`) are data: one YAML per hand in ``config/hands/`` (:func:`load_hand_specs`, strict;
+the fields are :class:`HandSpec`'s, documented in ``config/hands/README.md``) — LEAP Hand, Allegro Hand
+(evaluation only: ``trainable: false``, :func:`require_trainable` refuses it), the KG-3 gripper (a sub-tree of
+the MOVO arm URDF plus pad frames, all from its YAML) and the parallel gripper. A new hand needs a URDF part and
+a YAML, no code here.
 
-- ``leap_hand``: the LEAP Hand (right), ``robots/leap_hand_right/leap_hand_right.urdf``; open pose q = 0 (the
-  flat open hand, palm facing root +z); tips ``index_tip`` ... ``thumb_tip`` (centres of the 13.4 mm fingertip
-  spheres the URDF carries).
-- ``kg3_gripper``: the Kinova KG-3 three-finger gripper of the MOVO arm, the sub-tree of
-  ``robots/movo_jaco7_kg3/movo_right_jaco7_kg3.urdf`` below ``right_gripper_base_link`` (:func:`kg3_urdf_xml`),
-  plus one fixed ``right_gripper_finger<i>_pad`` frame per finger on the inner face of its distal link (the
-  MOVO URDF has no fingertip frames); open pose q = 0.
-- ``parallel_gripper``: the project's two-jaw gripper, ``robots/parallel_gripper/parallel_gripper.urdf``; open
-  pose: both jaws at their upper limit (fully open).
-- ``allegro_hand``: the Allegro Hand v4 (right), EVALUATION ONLY (the paper's unseen hand): ``trainable`` is
-  False and :func:`require_trainable` refuses it. Open pose q = 0 except the thumb rotation ``joint_12.0`` =
-  0.3 rad (docs/REFERENCE.md §2.8).
-
-Frames: every position is in the hand's *root frame*, the root link of its URDF (``world`` for LEAP,
-``world1`` for Allegro, ``right_gripper_base_link`` for KG-3, ``base_link`` for the parallel gripper), which is
-also the frame of the hand clouds (``contact_net.core.hand_clouds``) and the pybullet base frame of the URDF.
-Metres, radians.
+Frames: every position is in the hand's *root frame*, the root link of its URDF (``root_frame`` in the YAML,
+checked), which is also the frame of the hand clouds (``contact_net.core.hand_clouds``) and the pybullet base
+frame of the URDF. Metres, radians.
 
 Contact model: a fingertip touches the object at a point ``p`` with outward normal ``n`` when its tip frame is
 at ``p + tip_radius_m · n`` (the fingertip as a sphere of that radius; 0 for flat pads).
@@ -27,6 +17,7 @@ at ``p + tip_radius_m · n`` (the fingertip as a sphere of that radius; 0 for fl
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 import hashlib
 import os
@@ -41,13 +32,13 @@ from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
 from contact_description import assembly
-from contact_description.paths import robots_dir
+from contact_description.paths import hand_config_dirs, urdf_path
 
 COLLISION_SPACING_M = 0.008  # spacing of the points that stand for the hand's surface in penetration checks
 
 
 class HandNotTrainable(ValueError):
-    """An evaluation-only hand (Allegro) was asked for training data."""
+    """An evaluation-only hand (``trainable: false``) was asked for training data."""
 
 
 @dataclass(frozen=True)
@@ -60,14 +51,35 @@ class FingerSpec:
 
 
 @dataclass(frozen=True)
-class HandSpec:
-    """What the generator needs to know about a hand beyond its URDF."""
+class ExtraFrame:
+    """A fixed frame added to a generated URDF (a fingertip pad where the URDF has none)."""
 
     name: str
+    parent: str  # a link of the URDF
+    xyz: tuple[float, float, float]  # in the parent link [m]
+    rpy: tuple[float, float, float] = (0.0, 0.0, 0.0)
+
+
+@dataclass(frozen=True)
+class SphereSpec:
+    """A collision sphere overriding the fitted ones of its link."""
+
+    centre: tuple[float, float, float]  # in the link frame [m]
+    radius: float  # [m]
+
+
+@dataclass(frozen=True)
+class HandSpec:
+    """A hand beyond its URDF: ``config/hands/<name>.yaml`` (the fields, one to one; README.md there)."""
+
+    name: str
+    urdf: str  # a part of contact_description.paths
+    root_frame: str  # the URDF's root link (checked): the frame of every hand-relative position
     fingers: tuple[FingerSpec, ...]
     palm_frame: str  # a link of the URDF
     approach: tuple[float, float, float]  # unit, in palm_frame: from the palm towards the grasped object
     tip_radius_m: float  # the tip frame sits this far from the contact point along the surface normal
+    contact_band_m: tuple[float, float]  # a touching fingertip's tip-frame distance to the surface [m]
     open_pose: Mapping[str, float] = field(default_factory=dict)  # joint -> rad or m; joints not named: 0
     open_at_upper_limit: bool = False  # open pose = every joint at its upper limit (grippers)
     contact_counts: tuple[int, ...] = (1, 2, 3, 4)  # how many fingers may touch in one example
@@ -75,52 +87,95 @@ class HandSpec:
     trainable: bool = True
     cloud_skip_links: tuple[str, ...] = ()  # links whose visuals are markers, not hand surface
     # "approach": palm along a surface normal (hands); "antipodal": jaws on a pair of opposite surface points
-    # (two fingers closing along one line, the parallel gripper).
+    # (two fingers closing along one line, grippers).
     palm_sampler: str = "approach"
+    subtree_root: str = ""  # non-empty: the hand is the sub-tree of ``urdf`` below this link
+    extra_frames: tuple[ExtraFrame, ...] = ()
+    urdf_note: str = ""  # provenance line written into a generated URDF's header
+    collision_pairs: tuple[tuple[str, str], ...] = ()  # finger pairs checked for collision; () = every pair
+    collision_spheres: Mapping[str, tuple[SphereSpec, ...]] = field(default_factory=dict)  # link -> overrides
+    hardware_joint_order: tuple[str, ...] = ()  # the real hand's joint (motor) order; () = unknown
+    mounts: Mapping[str, str] = field(default_factory=dict)  # robot (config/robots) -> link the hand sits on
 
 
-_LEAP_FINGERS = (
-    FingerSpec("index", ("0", "1", "2", "3"), "index_tip"),
-    FingerSpec("middle", ("4", "5", "6", "7"), "middle_tip"),
-    FingerSpec("ring", ("8", "9", "10", "11"), "ring_tip"),
-    FingerSpec("thumb", ("12", "13", "14", "15"), "thumb_tip"),
-)
-_ALLEGRO_FINGERS = tuple(
-    FingerSpec(name, tuple(f"joint_{4 * i + j}.0" for j in range(4)), f"link_{4 * i + 3}.0_tip")
-    for i, name in enumerate(("index", "middle", "ring", "thumb"))
-)
-_KG3_FINGERS = tuple(FingerSpec(f"finger{i}", (f"right_gripper_finger{i}_joint",), f"right_gripper_finger{i}_pad")
-                     for i in (1, 2, 3))
-_PARALLEL_FINGERS = (FingerSpec("left", ("finger_left_joint",), "finger_left_tip"),
-                     FingerSpec("right", ("finger_right_joint",), "finger_right_tip"))
+def _strict(cls, data, where: str):
+    """``cls`` from a YAML mapping: every key a field, every field without default present; lists -> tuples."""
+    if not isinstance(data, Mapping):
+        raise ValueError(f"{where}: expected a mapping, got {type(data).__name__}")
+    names = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = set(data) - set(names)
+    if unknown:
+        raise ValueError(f"{where}: unknown keys {sorted(unknown)}; allowed: {sorted(names)}")
+    missing = [n for n, f in names.items() if n not in data and f.default is dataclasses.MISSING
+               and f.default_factory is dataclasses.MISSING]
+    if missing:
+        raise ValueError(f"{where}: missing keys {missing}")
+    return cls(**{k: _tupled(v) for k, v in data.items()})
 
-HAND_SPECS: dict[str, HandSpec] = {
-    "leap_hand": HandSpec("leap_hand", _LEAP_FINGERS, palm_frame="palm_lower", approach=(0.0, 0.0, -1.0),
-                          tip_radius_m=0.0134, standoff_range_m=(0.01, 0.08),
-                          cloud_skip_links=("index_tip", "middle_tip", "ring_tip", "thumb_tip")),
-    "kg3_gripper": HandSpec("kg3_gripper", _KG3_FINGERS, palm_frame="right_gripper_base_link",
-                            approach=(0.0, 0.0, -1.0), tip_radius_m=0.0, contact_counts=(2, 3),
-                            standoff_range_m=(0.02, 0.07)),
-    "parallel_gripper": HandSpec("parallel_gripper", _PARALLEL_FINGERS, palm_frame="base_link",
-                                 approach=(0.0, 0.0, 1.0), tip_radius_m=0.0, open_at_upper_limit=True,
-                                 contact_counts=(2,), standoff_range_m=(0.005, 0.035), palm_sampler="antipodal"),
-    "allegro_hand": HandSpec("allegro_hand", _ALLEGRO_FINGERS, palm_frame="palm_link", approach=(1.0, 0.0, 0.0),
-                             tip_radius_m=0.014, open_pose={"joint_12.0": 0.3}, trainable=False),
-}
+
+def _tupled(v):
+    if isinstance(v, list):
+        return tuple(_tupled(x) for x in v)
+    if isinstance(v, Mapping):
+        return {k: _tupled(x) for k, x in v.items()}
+    return v
+
+
+def spec_from_dict(data: Mapping, where: str = "hand") -> HandSpec:
+    """A :class:`HandSpec` from a parsed ``config/hands/<name>.yaml`` (strict: unknown or missing keys raise)."""
+    raw = dict(data)
+    raw["fingers"] = tuple(_strict(FingerSpec, f, f"{where}.fingers[{i}]")
+                           for i, f in enumerate(raw.get("fingers") or []))
+    raw["extra_frames"] = tuple(_strict(ExtraFrame, f, f"{where}.extra_frames[{i}]")
+                                for i, f in enumerate(raw.get("extra_frames") or []))
+    raw["collision_spheres"] = {str(link): tuple(_strict(SphereSpec, s, f"{where}.collision_spheres.{link}")
+                                                 for s in spheres)
+                                for link, spheres in (raw.get("collision_spheres") or {}).items()}
+    pairs = raw.get("collision_pairs", "all")
+    raw["collision_pairs"] = () if pairs in ("all", None) else tuple(tuple(str(x) for x in p) for p in pairs)
+    raw["open_pose"] = {str(k): float(v) for k, v in (raw.get("open_pose") or {}).items()}
+    raw["mounts"] = {str(k): str(v) for k, v in (raw.get("mounts") or {}).items()}
+    spec = _strict(HandSpec, raw, where)
+    names = [f.name for f in spec.fingers]
+    if not names or len(set(names)) != len(names):
+        raise ValueError(f"{where}: fingers must be named and unique, got {names}")
+    lo, hi = spec.contact_band_m
+    if not 0 <= lo < hi:
+        raise ValueError(f"{where}: contact_band_m must be 0 <= low < high, got {spec.contact_band_m}")
+    for pair in spec.collision_pairs:
+        if len(pair) != 2 or not set(pair) <= set(names):
+            raise ValueError(f"{where}: collision pair {pair} must name two of the fingers {names}")
+    if spec.palm_sampler not in ("approach", "antipodal"):
+        raise ValueError(f"{where}: palm_sampler must be approach or antipodal, got {spec.palm_sampler!r}")
+    return spec
+
+
+def load_hand_specs(dirs: list[Path] | None = None) -> dict[str, HandSpec]:
+    """Every hand model YAML (a mapping with ``fingers``) of ``dirs`` (default :func:`hand_config_dirs`), by name;
+    earlier folders shadow later ones. Other YAMLs there (the drivers' bus configurations) are skipped."""
+    import yaml
+
+    specs: dict[str, HandSpec] = {}
+    for d in hand_config_dirs() if dirs is None else dirs:
+        for path in sorted(Path(d).glob("*.yaml")) if Path(d).is_dir() else []:
+            data = yaml.safe_load(path.read_text())
+            if not isinstance(data, Mapping) or "fingers" not in data:
+                continue
+            spec = spec_from_dict(data, str(path))
+            if spec.name != path.stem:
+                raise ValueError(f"{path}: name {spec.name!r} differs from the file name")
+            specs.setdefault(spec.name, spec)
+    return specs
+
+
+HAND_SPECS: dict[str, HandSpec] = load_hand_specs()
 HAND_NAMES: tuple[str, ...] = tuple(HAND_SPECS)
 TRAINABLE_HANDS: tuple[str, ...] = tuple(n for n, s in HAND_SPECS.items() if s.trainable)
-
-# The KG-3 pad point in right_gripper_finger<i>_finger_tip_link: the surface point of finger_tip.stl nearest
-# to the inner distal corner of the finger (found as the most distal mesh point closest to the gripper axis
-# over the closing range, then projected onto the mesh; outward normal there (0.65, -0.76, 0)).
-KG3_PAD_XYZ = (-0.0223, -0.0302, 0.0)
 
 
 def require_trainable(name: str) -> HandSpec:
     """The spec of a hand that may be used for training data; raises for unknown and evaluation-only hands."""
-    if name not in HAND_SPECS:
-        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
-    spec = HAND_SPECS[name]
+    spec = _spec(name)
     if not spec.trainable:
         raise HandNotTrainable(f"hand {name!r} is reserved for evaluation (the unseen hand) and must not be used "
                                f"for training data; trainable hands: {', '.join(TRAINABLE_HANDS)}")
@@ -130,16 +185,12 @@ def require_trainable(name: str) -> HandSpec:
 # ---------------------------------------------------------------------------------------------- URDFs
 
 
-def _robots_dir() -> Path:
-    return robots_dir()
-
-
-def kg3_urdf_xml() -> str:
-    """The KG-3 gripper alone: the MOVO arm URDF's sub-tree below ``right_gripper_base_link`` (mesh paths
-    absolute), plus a fixed ``right_gripper_finger<i>_pad`` frame per finger at :data:`KG3_PAD_XYZ`."""
-    source = _robots_dir() / "movo_jaco7_kg3" / "movo_right_jaco7_kg3.urdf"
+def subtree_urdf_xml(spec: HandSpec) -> str:
+    """A hand that is part of a bigger URDF (a gripper of an arm): the sub-tree of ``spec.urdf`` below
+    ``spec.subtree_root`` (mesh paths absolute), plus ``spec.extra_frames`` as fixed frames."""
+    source = urdf_path(spec.urdf)
     robot = assembly.parse_urdf(source)
-    root = "right_gripper_base_link"
+    root = spec.subtree_root
     by_parent: dict[str, list[ET.Element]] = {}
     for joint in robot.findall("joint"):
         by_parent.setdefault(joint.find("parent").get("link"), []).append(joint)
@@ -149,48 +200,52 @@ def kg3_urdf_xml() -> str:
             keep_joints.add(joint.get("name"))
             keep_links.add(joint.find("child").get("link"))
             stack.append(joint.find("child").get("link"))
-    out = ET.Element("robot", {"name": "kg3_gripper"})
+    if root not in {link.get("name") for link in robot.findall("link")}:
+        raise ValueError(f"{spec.name}: subtree_root {root!r} is not a link of {source.name}")
+    out = ET.Element("robot", {"name": spec.name})
     for element in robot:
         keep = ((element.tag == "link" and element.get("name") in keep_links)
                 or (element.tag == "joint" and element.get("name") in keep_joints) or element.tag == "material")
         if keep:
             out.append(element)
-    for i in (1, 2, 3):
-        joint = ET.SubElement(out, "joint", {"name": f"right_gripper_finger{i}_pad_joint", "type": "fixed"})
-        ET.SubElement(joint, "parent", {"link": f"right_gripper_finger{i}_finger_tip_link"})
-        ET.SubElement(joint, "child", {"link": f"right_gripper_finger{i}_pad"})
-        ET.SubElement(joint, "origin", {"xyz": " ".join(f"{v:g}" for v in KG3_PAD_XYZ), "rpy": "0 0 0"})
-        ET.SubElement(out, "link", {"name": f"right_gripper_finger{i}_pad"})
-    header = (f"Generated by contact_description.hands.kg3_urdf_xml from {source.name} (the KG-3 sub-tree below "
-              f"{root}; see that file's header for its source and licence, BSD-3-Clause). Added: fixed "
-              "right_gripper_finger<i>_pad frames on the fingers' inner distal faces.")
+    for frame in spec.extra_frames:
+        joint = ET.SubElement(out, "joint", {"name": f"{frame.name}_joint", "type": "fixed"})
+        ET.SubElement(joint, "parent", {"link": frame.parent})
+        ET.SubElement(joint, "child", {"link": frame.name})
+        ET.SubElement(joint, "origin", {"xyz": " ".join(f"{v:g}" for v in frame.xyz),
+                                        "rpy": " ".join(f"{v:g}" for v in frame.rpy)})
+        ET.SubElement(out, "link", {"name": frame.name})
+    header = (f"Generated by contact_description.hands from {source.name} (the sub-tree below {root}; "
+              f"config/hands/{spec.name}.yaml). {spec.urdf_note}").strip()
     return assembly.to_xml(out, header=header)
+
+
+def _spec(name: str) -> HandSpec:
+    if name not in HAND_SPECS:
+        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
+    return HAND_SPECS[name]
 
 
 def hand_urdf_xml(name: str) -> str:
     """The hand's URDF text with absolute mesh paths."""
-    files = {"leap_hand": "leap_hand_right/leap_hand_right.urdf",
-             "allegro_hand": "allegro_hand_right/allegro_hand_right.urdf",
-             "parallel_gripper": "parallel_gripper/parallel_gripper.urdf"}
-    if name == "kg3_gripper":
-        return kg3_urdf_xml()
-    if name not in files:
-        raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
-    return assembly.to_xml(assembly.parse_urdf(_robots_dir() / files[name]))
+    return spec_urdf_xml(_spec(name))
+
+
+def spec_urdf_xml(spec: HandSpec) -> str:
+    """The URDF text (absolute mesh paths) of a hand spec."""
+    if spec.subtree_root:
+        return subtree_urdf_xml(spec)
+    return assembly.to_xml(assembly.parse_urdf(urdf_path(spec.urdf)))
 
 
 def hand_urdf_path(name: str, folder: str | os.PathLike | None = None) -> Path:
-    """A URDF file of the hand (for pybullet): the vendored file, or for the generated KG-3 one a
-    content-addressed copy under ``cache_dir()/hands``."""
-    if name != "kg3_gripper":
-        files = {"leap_hand": "leap_hand_right/leap_hand_right.urdf",
-                 "allegro_hand": "allegro_hand_right/allegro_hand_right.urdf",
-                 "parallel_gripper": "parallel_gripper/parallel_gripper.urdf"}
-        if name not in files:
-            raise KeyError(f"unknown hand {name!r}; hands: {', '.join(HAND_NAMES)}")
-        return _robots_dir() / files[name]
-    xml = kg3_urdf_xml()
-    path = hands_cache(folder) / f"kg3_gripper-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
+    """A URDF file of the hand (for pybullet): the vendored file, or for a generated one a content-addressed
+    copy under ``cache_dir()/hands``."""
+    spec = _spec(name)
+    if not spec.subtree_root:
+        return urdf_path(spec.urdf)
+    xml = hand_urdf_xml(name)
+    path = hands_cache(folder) / f"{name}-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
     if not path.is_file():
         _atomic_write(path, xml.encode())
     return path
@@ -391,10 +446,13 @@ class Hand:
 
         self.spec = spec
         self.name = spec.name
-        self.urdf_xml = hand_urdf_xml(spec.name)
+        self.urdf_xml = spec_urdf_xml(spec)
         self.model = pin.buildModelFromXML(self.urdf_xml)
         self.data = self.model.createData()
         self.root_frame = _root_link(self.urdf_xml)
+        if self.root_frame != spec.root_frame:
+            raise ValueError(f"{spec.name}: the URDF's root link is {self.root_frame!r}, the YAML says "
+                             f"root_frame {spec.root_frame!r}")
         self.joint_names: tuple[str, ...] = tuple(self.model.names[1:])
         self.limits: dict[str, tuple[float, float]] = {}
         for name in self.joint_names:
@@ -418,7 +476,7 @@ class Hand:
         self.open_q_full = self.q_vector(self.open_pose)
 
         self.visuals = link_visuals(self.urdf_xml)
-        # Marker links (LEAP's fingertip spheres) are the contact model, not hand surface: no points.
+        # Marker links (fingertip spheres) are the contact model, not hand surface: no points.
         link_points = {name: _surface_points(meshes, COLLISION_SPACING_M, seed=i)
                        for i, (name, meshes) in enumerate(sorted(self.visuals.items()))
                        if name not in spec.cloud_skip_links}
@@ -477,6 +535,32 @@ class Hand:
                 placed.apply_transform(t)
                 out.append(placed)
         return out
+
+
+def mount_transform(name: str, robot: str) -> np.ndarray:
+    """(4, 4) the hand's root frame in the link it is mounted on in robot ``robot`` (``mounts`` of its YAML),
+    read off the assembled robot of ``config/robots/<robot>.yaml`` (so the mount is written once, there): the
+    hand's palm frame placed in the robot, composed with the palm-to-root transform of the hand model."""
+    import pinocchio as pin
+
+    from contact_description.description import load_robot
+
+    spec = _spec(name)
+    if robot not in spec.mounts:
+        raise KeyError(f"hand {name!r} has no mount on robot {robot!r}; mounts: {sorted(spec.mounts) or 'none'}")
+    model = pin.buildModelFromXML(load_robot(robot).urdf_xml)
+    data = model.createData()
+    pin.framesForwardKinematics(model, data, pin.neutral(model))
+    parent, palm = spec.mounts[robot], spec.palm_frame
+    for frame in (parent, palm):
+        if not model.existFrame(frame):
+            raise ValueError(f"robot {robot!r} has no frame {frame!r} (hand {name!r} mount)")
+    # Fixed joints only lie between the mount link and the palm, so the neutral configuration is the mount.
+    parent_t = _se3(data.oMf[model.getFrameId(parent)])
+    palm_t = _se3(data.oMf[model.getFrameId(palm)])
+    hand = load_hand(name)
+    palm_in_root = hand.frame_placements(hand.open_pose)[hand.model.getFrameId(palm)]
+    return np.linalg.inv(parent_t) @ palm_t @ np.linalg.inv(palm_in_root)
 
 
 def _root_link(urdf_xml: str) -> str:

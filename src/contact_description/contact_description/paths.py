@@ -27,6 +27,7 @@ _PARTS = {
     "parallel_gripper": "robots/parallel_gripper/parallel_gripper.urdf",
 }
 CONFIG_PATH_ENV = "CONTACT_ROBOT_CONFIG_PATH"  # extra folders of robot YAMLs, os.pathsep-separated
+HAND_CONFIG_PATH_ENV = "CONTACT_HAND_CONFIG_PATH"  # extra folders of hand YAMLs, os.pathsep-separated
 
 
 def package_dir() -> Path:
@@ -73,6 +74,20 @@ def config_dirs() -> list[Path]:
         dirs.append(Path(os.environ["CONTACT_ROOT"]) / "config" / "robots")
     source_tree = Path(__file__).resolve().parents[3]  # src/contact_description/contact_description/
     dirs.append(source_tree / "config" / "robots")
+    unique: list[Path] = []
+    for d in dirs:
+        if d not in unique:
+            unique.append(d)
+    return unique
+
+
+def hand_config_dirs() -> list[Path]:
+    """Folders searched for hand model YAMLs (``config/hands``), first match wins: ``$CONTACT_HAND_CONFIG_PATH``,
+    ``$CONTACT_ROOT/config/hands``, then ``config/hands`` of this package's source tree."""
+    dirs = [Path(p) for p in os.environ.get(HAND_CONFIG_PATH_ENV, "").split(os.pathsep) if p]
+    if os.environ.get("CONTACT_ROOT"):
+        dirs.append(Path(os.environ["CONTACT_ROOT"]) / "config" / "hands")
+    dirs.append(Path(__file__).resolve().parents[3] / "config" / "hands")
     unique: list[Path] = []
     for d in dirs:
         if d not in unique:

@@ -58,7 +58,7 @@ class GraspRequest:
     friction: float = DEFAULT_FRICTION
     method: str = "wbr"
     max_iterations: int = 100
-    seed: int = 0
+    seed: int = 0  # accepted for the interface: the core draws no random numbers (deterministic for any seed)
     length_scale: float | None = None  # L [m]; None: the cloud's bounding radius
 
 
@@ -78,11 +78,13 @@ class GraspResult:
     joint_torques: np.ndarray  # (J,) τ = Jᵀ F [N m], joint_names order, hand gravity ignored
     wrench_residual: float  # |G f − w| / |w|
     max_penetration: float  # [m]
-    iterations: int
-    solve_time: float  # [s]
+    iterations: int  # of the returned candidate's refinement
+    solve_time: float  # [s], the whole request (validation, assignment, every candidate tried)
     tip_distances: np.ndarray = field(default_factory=lambda: np.zeros(0))  # sphere-centre distances [m]
     in_band: bool = False
     error_code: int = 0  # 0 on success, NO_FEASIBLE_GRASP (410) otherwise
+    candidates_tried: int = 1
+    total_iterations: int = 0  # over every candidate tried
 
     @property
     def palm_xyz_quat(self) -> np.ndarray:
@@ -176,7 +178,9 @@ def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidat
     cands = candidates(v.hand, v.cloud, v.contacts, v.outward, v.heat, keep=candidates_kept
                        if req.method == "wbr" else 1)
     best: tuple[float, Outcome, Candidate] | None = None
+    tried, total = 0, 0
     for cand in cands:
+        tried += 1
         problem = Problem(v.hand, v.cloud, cand.fingers, v.unit_wrench, v.friction, v.length_scale, cfg)
         if req.method != "baseline":
             initial_configuration(v.hand, cand, v.contacts + v.hand.tip_radius * v.outward)
@@ -188,13 +192,16 @@ def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidat
         else:
             st = problem.evaluate(close_fingers(problem, cand))
             out = Outcome(st, "success" if st.success(cfg) else "closed", 0, 0.0)
+        total += out.iterations
         merit = _merit(problem, out.state)
         if best is None or merit < best[0]:
             best = (merit, out, cand)
         if out.status == "success":
             break
     _, out, cand = best
-    return _result(req, v, cand, out, time.perf_counter() - t0, cfg)
+    res = _result(req, v, cand, out, time.perf_counter() - t0, cfg)
+    res.candidates_tried, res.total_iterations = tried, total
+    return res
 
 
 def _merit(problem: Problem, st: State) -> float:

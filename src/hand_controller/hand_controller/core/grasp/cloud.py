@@ -1,10 +1,12 @@
 """The object as refinement sees it: a point cloud with outward normals, a KD-tree (scipy) and the nearest-point
 signed distance. Object frame, metres.
 
-Signed distance of a point x: with p₀ the nearest cloud point and n its *inward* normal, ``s = (p₀ − x) · n``
-(positive outside, negative inside): exact above a flat patch whatever the sampling, and the reference's
-definition up to its sign convention (docs/REFERENCE.md §3.5). Curvature at a point (for the contact-frame
-derivatives): the tangent-plane shape operator fitted by least squares to the normals of its neighbours.
+Signed distance of a point x: with p₀ the nearest cloud point and n its *inward* normal,
+``s = sign((p₀ − x) · n) ‖x − p₀‖`` (positive outside, negative inside), the reference's definition
+(docs/REFERENCE.md §3.5; unlike the normal projection alone it stays right past an edge or a corner), and its
+gradient ``g = sign(s) (x − p₀) / ‖x − p₀‖`` (the outward normal where x is on the surface). Curvature at a
+point (for the contact-frame derivatives): the tangent-plane shape operator fitted by least squares to the
+normals of its neighbours.
 """
 
 from __future__ import annotations
@@ -29,10 +31,18 @@ class ObjectCloud:
 
     def query(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """For points ``x (m, 3)``: nearest cloud index (m,), its inward normal (m, 3), signed distance (m,)."""
-        _, idx = self.tree.query(x)
-        n = self.inward[idx]
-        s = np.einsum("ij,ij->i", self.points[idx] - x, n)
+        idx, n, s, _ = self.query_gradient(x)
         return idx, n, s
+
+    def query_gradient(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """:meth:`query` plus the signed distance's gradient (m, 3) (unit; the outward normal at zero distance)."""
+        h, idx = self.tree.query(x)
+        n = self.inward[idx]
+        sign = np.where(np.einsum("ij,ij->i", self.points[idx] - x, n) >= 0.0, 1.0, -1.0)
+        safe = h > 1e-9
+        grad = -n.copy()
+        grad[safe] = sign[safe, None] * (x[safe] - self.points[idx[safe]]) / h[safe, None]
+        return idx, n, sign * h, grad
 
     def shape_operator(self, i: int) -> np.ndarray:
         """(3, 3) K with dn_inward ≈ K dc for a tangential move dc at cloud point ``i`` (K = P K P, symmetric)."""

@@ -7,7 +7,8 @@ metres). Velocities / steps ``dq`` (size ``nv = 6 + joints``): the root's linear
 frame (pinocchio's free-flyer tangent), then the joints; ``q ⊕ dq`` is ``pin.integrate``. Jacobians are
 ``LOCAL_WORLD_ALIGNED``: world (object-frame) rows, columns over ``dq``.
 
-Collision spheres (:mod:`.spheres`) are fitted from each link's visual meshes. A finger's tip link (the link of
+Collision spheres (:mod:`.spheres`) are fitted from each link's visual meshes (or given per link in the hand's
+YAML, ``collision_spheres``). A finger's tip link (the link of
 its tip frame) and any sphere whose centre lies within the tip radius of the tip frame are covered by the
 fingertip sphere (centre = tip frame, radius = the hand's tip radius), which the contact-distance band governs,
 so they are exempt from the non-penetration constraint; the fingertip sphere still counts for finger–finger
@@ -23,10 +24,6 @@ import numpy as np
 
 from contact_description.hands import Hand, load_hand
 from hand_controller.core.grasp.spheres import fit_spheres, sample_link_points
-
-# The reference's sphere-centre distance bands of a touching fingertip [m] (docs/REFERENCE.md §3.5); other
-# hands: [0.75, 1.25] × tip radius, at least 5 mm wide (pads of radius 0: [0, 5 mm]).
-CONTACT_BANDS = {"leap_hand": (0.01, 0.02), "allegro_hand": (0.01, 0.0142)}
 
 
 @dataclass(frozen=True)
@@ -45,8 +42,7 @@ class SphereSet:
 class GraspHand:
     """A hand with a free-flyer root for refinement. Build with :func:`grasp_hand` (memoised)."""
 
-    def __init__(self, hand: Hand, sphere_overrides: dict[str, list[tuple[tuple[float, float, float], float]]]
-                 | None = None) -> None:
+    def __init__(self, hand: Hand) -> None:
         import pinocchio as pin
 
         self.hand = hand
@@ -58,7 +54,7 @@ class GraspHand:
         self.lower = self.model.lowerPositionLimit[7:].copy()
         self.upper = self.model.upperPositionLimit[7:].copy()
         self.tip_radius = float(hand.spec.tip_radius_m)
-        self.band = CONTACT_BANDS.get(hand.name, self._default_band(self.tip_radius))
+        self.band = tuple(float(v) for v in hand.spec.contact_band_m)  # sphere-centre distance of a touching tip
         self.finger_names: tuple[str, ...] = tuple(f.name for f in hand.spec.fingers)
         self.tip_frames = np.array([self.model.getFrameId(f.tip_frame) for f in hand.spec.fingers])
         # Joint slices per finger, in v (dq) and q (config) indices.
@@ -70,7 +66,7 @@ class GraspHand:
             self.finger_q[f.name] = np.array([self.model.joints[i].idx_q for i in ids])
         self.open_joints = np.array([hand.open_pose[n] for n in self.joint_names])
         self.mid_joints = 0.5 * (self.lower + self.upper)
-        self.spheres = self._spheres(sphere_overrides or {})
+        self.spheres = self._spheres(hand.spec.collision_spheres)
         self.sphere_frames = np.unique(self.spheres.frame)
         # Each sphere on its frame's parent joint: the offset in that joint's frame and the dq columns that move it.
         parent = np.array([self.model.frames[int(f)].parentJoint for f in self.spheres.frame])
@@ -85,19 +81,15 @@ class GraspHand:
                 jm = self.model.joints[int(j)]
                 self._support[i, jm.idx_v:jm.idx_v + jm.nv] = 1.0
                 j = self.model.parents[int(j)]
-        # Finger-finger pairs: every sphere pair of different fingers (the reference's index-{middle, ring,
-        # thumb}, middle-{ring, thumb}, ring-thumb), fingertip spheres included.
+        # Finger-finger pairs: every sphere pair of two fingers the YAML pairs (default: every pair of different
+        # fingers, the reference's index-{middle, ring, thumb}, middle-{ring, thumb}, ring-thumb), tips included.
         g = self.spheres.group
         a, b = np.triu_indices(len(g), 1)
         keep = (g[a] >= 0) & (g[b] >= 0) & (g[a] != g[b])
+        if hand.spec.collision_pairs:
+            allowed = {frozenset(self.finger_names.index(f) for f in pair) for pair in hand.spec.collision_pairs}
+            keep &= np.array([frozenset((int(x), int(y))) in allowed for x, y in zip(g[a], g[b])], dtype=bool)
         self.pairs = np.stack([a[keep], b[keep]], axis=1)
-
-    @staticmethod
-    def _default_band(r: float) -> tuple[float, float]:
-        lo, hi = 0.75 * r, 1.25 * r
-        if hi - lo < 0.005:
-            lo, hi = max(0.0, r - 0.0025), max(0.0, r - 0.0025) + 0.005
-        return lo, hi
 
     def _spheres(self, overrides) -> SphereSet:
         import pinocchio as pin
@@ -120,9 +112,8 @@ class GraspHand:
         frames, offsets, radii, groups, check, links = [], [], [], [], [], []
         for link, meshes in sorted(self.hand.visuals.items()):
             if link in overrides:
-                spheres = overrides[link]
-                centres = np.array([c for c, _ in spheres], dtype=np.float64).reshape(-1, 3)
-                rad = np.array([r for _, r in spheres], dtype=np.float64)
+                centres = np.array([sp.centre for sp in overrides[link]], dtype=np.float64).reshape(-1, 3)
+                rad = np.array([sp.radius for sp in overrides[link]], dtype=np.float64)
             else:
                 centres, rad = fit_spheres(sample_link_points(meshes, seed=len(links)))
             fid = model.getFrameId(link)

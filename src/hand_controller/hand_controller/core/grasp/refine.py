@@ -4,20 +4,20 @@ object where their contact forces, inside the friction pyramids, realise the tar
 One iteration at configuration q (docs/REFERENCE.md §3.5, with the reference's SOCPs replaced by one QP):
 
 (a) contact geometry (:class:`~hand_controller.core.grasp.cloud.ObjectCloud`): every collision sphere's
-    nearest cloud point, inward normal n and signed distance s; a fingertip's contact point c = p + s n (the foot
-    of its sphere centre p on the tangent plane);
+    nearest cloud point, inward normal n, signed distance s and its gradient g; a fingertip's contact point
+    c = p − s g (the foot of its sphere centre p on the surface), its contact frame from n;
 (b) the force problem: the contacts' friction-pyramid generators (``contact_geometry.wrench.pyramid_generators``,
     the code contact selection uses) and the forces realising the unit wrench — the non-negative least squares of
     ``contact_geometry.wrench.pyramid_solution``, or ``FrictionConeProgram`` where that breaks its normal-force
     bounds; its residual ‖G f − w‖ (relative) decides success;
 (c) the step QP in x = (dq, λ) — dq the step in q's tangent space, λ ≥ 0 the pyramid-edge weights of the next
     forces (so f + df = E λ stays in the pyramids by construction), per contact Σλ in [f_min, f_max]:
-      minimise  ‖W λ + D dq − w‖² / σ_w²  +  Σ_tips (s − nᵀJ dq − s*)² / σ_d²
-                + Σ_penetrating (r − s + nᵀJ dq)² / σ_p²  +  ε_q ‖dq‖²  +  ε_λ ‖λ‖²
+      minimise  ‖W λ + D dq − w‖² / σ_w²  +  Σ_tips (s + gᵀJ dq − s*)² / σ_d²
+                + Σ_penetrating (r − s − gᵀJ dq)² / σ_p²  +  ε_q ‖dq‖²  +  ε_λ ‖λ‖²
     with D the wrench's derivative along the contact motion (torque arm of the tangential slide
     (I − n nᵀ) J dq, and the contact frame turning with the surface normal by the shape operator), s* the middle
     of the contact band; subject to (hard, all satisfied by dq = 0, so the QP is always feasible): no link sphere
-    goes deeper than it is now nor into the object if it is out (s − nᵀJ dq ≥ min(s, r)), no sphere pair of two
+    goes deeper than it is now nor into the object if it is out (s + gᵀJ dq ≥ min(s, r)), no sphere pair of two
     fingers closer than r_a + r_b + 3 mm that is not already closer, joint limits, and the step bounds
     |dq| ≤ 0.1 (rad; the root's translation ≤ 2 cm).
 (d) q ← q ⊕ dq (``pin.integrate``).
@@ -83,7 +83,7 @@ class State:
     centres: np.ndarray = field(repr=False, default=None)
     jac: np.ndarray = field(repr=False, default=None)
     sdist: np.ndarray = field(repr=False, default=None)
-    snormal: np.ndarray = field(repr=False, default=None)
+    sgrad: np.ndarray = field(repr=False, default=None)  # signed-distance gradients (outward)
     generators: np.ndarray = field(repr=False, default=None)
 
     def success(self, cfg: RefineConfig) -> bool:
@@ -115,10 +115,10 @@ class Problem:
             centres, jac = hand.jacobians(q)
         else:
             centres, jac = hand.sphere_centres(q), None
-        idx, normal, sdist = cloud.query(centres)
+        idx, normal, sdist, grad = cloud.query_gradient(centres)
         t = self.tip_spheres
         tips, n, s = centres[t], normal[t], sdist[t]
-        contacts = tips + s[:, None] * n
+        contacts = tips - s[:, None] * grad[t]  # the foot of the sphere centre on the surface
         rel = contacts - cloud.centroid
         gens = pyramid_generators(rel, n, self.mu, self.L, cfg.facets)
         sol = pyramid_solution(gens, self.w, self.program)
@@ -132,7 +132,7 @@ class Problem:
                      contacts=contacts, cloud_index=idx[t], forces=sol.forces, residual=float(sol.residual),
                      penetration=pen, in_band=bool(np.all((s >= lo - 1e-9) & (s <= hi + 1e-9))),
                      in_limits=bool(np.all((joints >= hand.lower - 1e-9) & (joints <= hand.upper + 1e-9))),
-                     centres=centres, jac=jac, sdist=sdist, snormal=normal, generators=gens)
+                     centres=centres, jac=jac, sdist=sdist, sgrad=grad, generators=gens)
 
     # ---------------------------------------------------------------------------------------------------- step
 
@@ -157,8 +157,8 @@ class Problem:
             d[3:] += -_skew(f) @ jt / self.L + _skew(c) @ a
         rows = [np.hstack([d, wg]) / cfg.sigma_wrench]
         rhs = [(self.w) / cfg.sigma_wrench]
-        # Tip distance rows: s − nᵀ J dq → s*.
-        nj = np.einsum("ki,kij->kj", st.normals, st.tip_jac)
+        # Tip distance rows: s + gᵀ J dq → s* (nj = −gᵀ J).
+        nj = -np.einsum("ki,kij->kj", st.sgrad[self.tip_spheres], st.tip_jac)
         rows.append(np.hstack([-nj, np.zeros((k, k * nf))]) / cfg.sigma_distance_m)
         rhs.append((self.s_target - st.distances) / cfg.sigma_distance_m)
         # Penetration: spheres in the object get pushed out; near ones may not go in.
@@ -167,7 +167,7 @@ class Problem:
         s = st.sdist[ch]
         near = s < r + cfg.collision_margin_m
         ch, r, s = ch[near], r[near], s[near]
-        nJ = np.einsum("mi,mij->mj", st.snormal[ch], st.jac[ch])  # ds = −nᵀ J dq
+        nJ = -np.einsum("mi,mij->mj", st.sgrad[ch], st.jac[ch])  # ds = gᵀ J dq = −nJ dq
         inside = s < r
         if inside.any():
             rows.append(np.hstack([nJ[inside], np.zeros((inside.sum(), k * nf))]) / cfg.sigma_penetration_m)
