@@ -13,8 +13,9 @@ Reachable query: the proposal's own contacts realise the wrench (its friction-co
 best finger assignment's per-finger IK, at its Kabsch palm pose, brings every fingertip within 1 cm of its
 contact target (``contact + tip radius · normal``) — i.e. a hand pose near the network's contacts exists.
 
-Reference formulation (``--reference`` queries of LEAP, the first ones): the same loop (same geometry, same
-linearisation, same iterations as ``wbr``'s returned candidate took, at least 1) with each iteration's two convex
+Reference formulation (``--reference`` queries of LEAP, the first ones on which ``wbr`` iterated at least once):
+the same loop (same geometry, same linearisation, as many iterations as ``wbr`` took over all its candidates,
+from the returned candidate's start) with each iteration's two convex
 programs built from scratch in cvxpy and solved as the original does — the force SOCP min ‖G f − w‖₂ over
 8-facet pyramids with bounded normal forces, then the step SOCP in (dq, df, slacks): ‖G(f + df) + D dq − w‖₂ +
 Σ |ŝ − s*| + 10 Σ slacks, pyramids on f + df, soft/hard non-penetration and finger-finger rows, joint limits,
@@ -210,12 +211,13 @@ def run(args) -> dict:
         rows.append(row)
     # The reference formulation on the first LEAP queries.
     ref_rows = []
-    leap = [r for r in rows if r["hand"] == "leap_hand"][:args.reference]
+    # Queries the refinement had to work on (at least one iteration): the loops compared, not the set-up.
+    leap = [r for r in rows if r["hand"] == "leap_hand" and r["wbr"]["total_iterations"] >= 1][:args.reference]
     for row in tqdm(leap, desc="reference", file=sys.stderr):
         v, cand = row["_problem"]
         problem = Problem(v.hand, v.cloud, cand.fingers, v.unit_wrench, v.friction, v.length_scale,
                           RefineConfig(max_iterations=args.iterations))
-        iters = max(1, row["wbr"]["iterations"])
+        iters = max(1, row["wbr"]["total_iterations"])
         ref = reference_refine(problem, cand.q, iters)
         ref_rows.append({"wbr_time_s": row["wbr"]["time_s"], "reference_time_s": ref["time_s"], "iterations": iters,
                          "reference_per_iteration_s": ref["time_s"] / iters})
