@@ -51,6 +51,22 @@ def kabsch(src: np.ndarray, dst: np.ndarray, weights: np.ndarray | None = None) 
     return t
 
 
+def kabsch_batch(src: np.ndarray, dst: np.ndarray) -> np.ndarray:
+    """:func:`kabsch` (equal weights) of every ``src[c] (C, m, 3)`` onto one ``dst (m, 3)``: (C, 4, 4)."""
+    cs, cd = src.mean(axis=1), dst.mean(axis=0)
+    h = np.einsum("cmi,mj->cij", src - cs[:, None], dst - cd)
+    u, _, vt = np.linalg.svd(h)
+    d = np.sign(np.linalg.det(np.einsum("cji,ckj->cik", vt, u)))  # det(V Uᵀ)
+    d[d == 0] = 1.0
+    fix = np.ones((len(src), 3))
+    fix[:, 2] = d
+    r = np.einsum("cji,cj,ckj->cik", vt, fix, u)  # V diag(1, 1, d) Uᵀ
+    out = np.tile(np.eye(4), (len(src), 1, 1))
+    out[:, :3, :3] = r
+    out[:, :3, 3] = cd - np.einsum("cij,cj->ci", r, cs)
+    return out
+
+
 def palm_direction(cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray) -> np.ndarray:
     """Unit direction from the contacts towards where the palm should be (object frame)."""
     mean = outward.mean(axis=0)
@@ -95,12 +111,10 @@ def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outwar
     names = hand.finger_names
     orders = list(itertools.permutations(range(len(names)), k))
     dst = np.vstack([targets, palm_target])
-    poses = np.empty((len(orders), 4, 4))
-    rms = np.empty(len(orders))
-    for c, order in enumerate(orders):
-        src = np.vstack([rest_tips[list(order)], palm])
-        poses[c] = kabsch(src, dst)
-        rms[c] = np.sqrt(np.mean(np.sum((src @ poses[c, :3, :3].T + poses[c, :3, 3] - dst) ** 2, axis=1)))
+    src = np.concatenate([rest_tips[np.array(orders)], np.broadcast_to(palm, (len(orders), 1, 3))], axis=1)
+    poses = kabsch_batch(src, dst)
+    moved = np.einsum("cij,cmj->cmi", poses[:, :3, :3], src) + poses[:, None, :3, 3]
+    rms = np.sqrt(np.mean(np.sum((moved - dst) ** 2, axis=2), axis=1))
     rot, trans = poses[:, :3, :3], poses[:, :3, 3]
     # Each contact's target in the root frame of every candidate: R^T (t - p).
     local = np.einsum("cji,ckj->cki", rot, targets[None] - trans[:, None])  # (C, k, 3)
