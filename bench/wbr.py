@@ -182,11 +182,13 @@ def run(args) -> dict:
                 queries.append({"object": name, "hand": hand, "seed": qseed, "points": pts, "normals": nrm,
                                 "contacts": best.contact_points, "heat": best.contact, "wrench": pred.target_wrench,
                                 "scale": pred.object_scale, "proposal_residual": float(best.wrench_residual)})
-    # Warm up the hand models (built once per process, not part of a grasp's time).
+    # Warm up (not part of a grasp's time): the hand models are built once per process, and the first request
+    # imports the solvers; one untimed request per hand and method.
     for hand in HANDS:
-        from hand_controller.core.grasp.model import grasp_hand
-
-        grasp_hand(hand)
+        qd = next(q for q in queries if q["hand"] == hand)
+        for method in METHODS:
+            refine_grasp(GraspRequest(qd["points"], qd["normals"], hand, qd["contacts"], qd["wrench"], heat=qd["heat"],
+                                      friction=0.5, method=method, length_scale=qd["scale"]))
     rows = []
     for qd in tqdm(queries, desc="grasps", file=sys.stderr):
         row = {"object": qd["object"], "hand": qd["hand"], "contacts": len(qd["contacts"]),
