@@ -22,8 +22,10 @@ One iteration at configuration q (docs/REFERENCE.md §3.5, with the reference's 
     |dq| ≤ 0.1 (rad; the root's translation ≤ 2 cm).
 (d) q ← q ⊕ dq (``pin.integrate``).
 
-The QP is dense (22 + 8k variables for LEAP) and solved by DAQP through qpsolvers; its matrices are numpy
-arrays filled in place each iteration (the sparsity pattern never changes). Success is checked before each
+The QP is dense (22 + 8k variables for LEAP, a few dozen rows: only the spheres near the object and the
+closest sphere pairs of each finger pair) and solved by DAQP through qpsolvers (ProxQP when DAQP fails); its
+matrices are built with numpy each iteration from one ``computeJointJacobians`` pass — no modelling layer, no
+program compiled per iteration. Success is checked before each
 step: wrench residual ≤ ``residual_tol`` (0.05), every fingertip's sphere-centre distance in the hand's
 contact band, no link sphere deeper than 1 mm, joints within limits.
 """
