@@ -57,6 +57,7 @@ KEYS = {
     "manifold3d": "pip:manifold3d",
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
+    "qpsolvers": "pip:qpsolvers",
     "threadpoolctl": "pip:threadpoolctl",
     "coal": "pip:coal",
     "toppra": "pip:toppra",

@@ -24,6 +24,7 @@ setup(
         "console_scripts": [
             "driver_node = hand_controller.nodes.driver:main",
             "grasp_executor_node = hand_controller.nodes.grasp_executor:main",
+            "wbr_node = hand_controller.nodes.wbr:main",
         ],
     },
 )

@@ -1,5 +1,9 @@
 """ROS ↔ hand_controller's cores (no rclpy; message packages only).
 
+- ``contact_interfaces/srv/RefineGrasp`` request → :class:`~hand_controller.core.grasp.api.GraspRequest`
+  (:func:`grasp_request_from_message`; the proposal's contacts, heat and wrench unless explicit ones are given),
+  :class:`~hand_controller.core.grasp.api.GraspResult` → the response (:func:`fill_grasp_response`).
+
 - ``contact_interfaces/action/ExecuteGrasp`` goal → :class:`~hand_controller.core.arm.execution.GraspExecutionRequest`
   (:func:`execution_request_from_goal`), :class:`~hand_controller.core.arm.execution.ExecutionPlan` → the result's
   ``phases`` / ``arm_trajectories`` / ``hand_trajectories`` (:func:`fill_execution_result`).
@@ -11,15 +15,27 @@
 from __future__ import annotations
 
 import math
+from collections.abc import Mapping
 from typing import Any
 
 import numpy as np
 from builtin_interfaces.msg import Duration
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from contact_common.conversions import pose_array_to_array
+from contact_common.conversions import (
+    array_to_point_msgs,
+    array_to_vector3_msgs,
+    cloud_xyz_normals,
+    from_sequence,
+    matrix_to_pose,
+    point_msgs_to_array,
+    pose_array_to_array,
+    vector3_msgs_to_array,
+    wrench_to_array,
+)
 from contact_common.errors import ContactError
 from hand_controller.core.arm.execution import ExecutionPlan, GraspExecutionRequest, JointTrajectoryData
+from hand_controller.core.grasp.api import GraspRequest, GraspResult
 
 
 def pose_message_to_array(pose: Any) -> np.ndarray:
@@ -106,3 +122,63 @@ def fill_execution_result(result: Any, plan: ExecutionPlan, frame_id: str = "") 
     result.arm_trajectories = [joint_trajectory_message(p.arm, frame_id) for p in plan.phases]
     result.hand_trajectories = [joint_trajectory_message(p.hand, frame_id) for p in plan.phases]
     return result
+
+
+# ------------------------------------------------------------------------------------------- refine_grasp
+
+
+def grasp_request_from_message(request: Any, defaults: Mapping[str, Any]) -> GraspRequest:
+    """``RefineGrasp`` request → core request (everything in ``header.frame_id``). ``defaults``: the node's
+    ``friction``, ``max_iterations``, ``seed`` for the request's unset (0 / negative) fields."""
+    frame = request.header.frame_id
+    if not frame:
+        raise ContactError("UNKNOWN_FRAME", "header.frame_id is empty: name the frame of the cloud and contacts")
+    cloud_frame = request.object_cloud.header.frame_id
+    if cloud_frame and cloud_frame != frame:
+        raise ContactError("UNKNOWN_FRAME", f"object_cloud is in {cloud_frame!r} but the request is in {frame!r}")
+    try:
+        points, normals = cloud_xyz_normals(request.object_cloud, remove_nans=False)
+    except ValueError as exc:
+        raise ContactError("INVALID_INPUT", f"object_cloud: {exc}") from None
+    proposal = request.proposal
+    explicit = len(request.contact_points) > 0
+    contacts = point_msgs_to_array(request.contact_points if explicit else proposal.contact_points)
+    forces_msgs = request.contact_forces if explicit else proposal.contact_forces
+    forces = vector3_msgs_to_array(forces_msgs) if len(forces_msgs) else None
+    if forces is not None and len(forces) != len(contacts):
+        raise ContactError("INVALID_CONTACTS", f"{len(forces)} contact forces for {len(contacts)} contacts")
+    wrench = wrench_to_array(request.target_wrench)
+    if not np.any(wrench):
+        wrench = wrench_to_array(proposal.target_wrench)
+    heat = from_sequence(proposal.contact, np.float64) if not explicit and len(proposal.contact) else None
+    friction = float(request.friction) if request.friction != 0 else float(defaults["friction"])
+    return GraspRequest(
+        points=points, normals=normals, hand=str(request.hand), contact_points=contacts,
+        target_wrench=wrench if np.any(wrench) else None, contact_forces=forces, heat=heat, friction=friction,
+        method=str(request.method) or "wbr",
+        max_iterations=int(request.max_iterations) or int(defaults["max_iterations"]),
+        seed=int(request.seed) if request.seed >= 0 else int(defaults["seed"]),
+        length_scale=float(proposal.object_scale) if not explicit and proposal.object_scale > 0 else None,
+    )
+
+
+def fill_grasp_response(response: Any, result: GraspResult) -> Any:
+    """Core result → ``RefineGrasp`` response fields (success and the error fields are the caller's)."""
+    response.palm_pose = matrix_to_pose(result.palm_pose)
+    response.hand_joints.name = list(result.joint_names)
+    response.hand_joints.position = [float(v) for v in result.joint_positions]
+    response.fingertip_points = array_to_point_msgs(result.fingertip_points)
+    response.fingertip_forces = array_to_vector3_msgs(result.fingertip_forces)
+    response.fingers = list(result.fingers)
+    response.joint_torques = [float(v) for v in result.joint_torques]
+    response.wrench_residual = float(result.wrench_residual)
+    response.max_penetration = float(result.max_penetration)
+    response.iterations = int(result.iterations)
+    response.solve_time = float(result.solve_time)
+    return response
+
+
+def grasp_summary(result: GraspResult) -> str:
+    return (f"{result.method}: {result.status}, fingers {', '.join(result.fingers)}, residual "
+            f"{result.wrench_residual:.3f}, penetration {result.max_penetration * 1e3:.1f} mm, "
+            f"{result.iterations} iterations, {result.solve_time * 1e3:.0f} ms")
