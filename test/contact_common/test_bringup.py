@@ -652,3 +652,10 @@ def test_prefixes_are_coloured_on_a_terminal(tmp_path):
     assert "\033[36m[echo]\033[0m out line\n" in out.getvalue()
     assert "\033[36m[echo]\033[0m err line\n" in err.getvalue()
     assert "\033[1m[contact_launch]\033[0m node 'echo' exited with code 0" in err.getvalue()
+
+
+@pytest.mark.parametrize("path", sorted((ROOT / "config" / "graphs").glob("*.yaml")),
+                         ids=lambda p: p.name)
+def test_every_shipped_graph_loads_and_its_executables_exist(path):
+    graph = load_graph(path)
+    assert graph.nodes and all(node.path for node in graph.nodes)

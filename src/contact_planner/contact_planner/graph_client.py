@@ -8,7 +8,8 @@ stage      call
 segment    ``segment_objects`` (segmentation_node) with its standing prompts
 decompose  ``decompose_task`` (task_decomposer_node)
 plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud in its own frame, the other
-           objects as obstacles, the sub-task's waypoints
+           objects as obstacles (less the points within ``support_clearance_m`` of the object: its support),
+           the sub-task's waypoints
 predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``
 refine     ``refine_grasp`` (wbr_node) on the best proposal
 execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers
@@ -32,6 +33,7 @@ from typing import Any
 import numpy as np
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
+from scipy.spatial import cKDTree
 
 from contact_common.conversions import (
     cloud_xyz_normals,
@@ -53,6 +55,7 @@ from contact_interfaces.srv import (
 from contact_planner.core.report import View
 from contact_planner.core.runner import StageFailure
 
+RETRY_S = 0.5  # pause between two asks of a service that is not ready yet
 HANDS = {"flexiv_leap": "leap_hand", "flexiv_allegro": "allegro_hand", "movo": "kg3_gripper"}
 
 
@@ -67,6 +70,7 @@ class GraphClientConfig:
     goal_tolerance_m: float = 0.02
     goal_tolerance_rad: float = 0.1745  # 10 degrees
     workspace_margin_m: float = 0.3  # planner bounds: the objects' bounding box grown by this
+    support_clearance_m: float = 0.015  # obstacle points this close to the object at its start are its support
 
 
 def _wait(future: Any, timeout_s: float, what: str) -> Any:
@@ -114,13 +118,20 @@ class GraphClient:
 
     # ------------------------------------------------------------------------------------------- plumbing
 
-    def _call(self, name: str, request: Any, timeout_s: float) -> Any:
+    def _call(self, name: str, request: Any, timeout_s: float, retry_not_ready: bool = False) -> Any:
+        """One service call within ``timeout_s``; ``retry_not_ready``: a NOT_READY answer (e.g. no camera frame
+        yet, right after bring-up) is asked again every ``RETRY_S`` until the budget is spent."""
         client = self._clients[name]
-        t0 = time.monotonic()
+        deadline = time.monotonic() + timeout_s
         if not client.wait_for_service(timeout_sec=timeout_s):
             raise StageFailure("NOT_READY", f"service {client.srv_name} is not available (is its node running?)")
-        left = max(0.1, timeout_s - (time.monotonic() - t0))
-        return _checked(_wait(client.call_async(request), left, f"service {client.srv_name}"), name)
+        while True:
+            left = max(0.1, deadline - time.monotonic())
+            response = _wait(client.call_async(request), left, f"service {client.srv_name}")
+            if not (retry_not_ready and code_name(response.error_code) == "NOT_READY"
+                    and deadline - time.monotonic() > RETRY_S):
+                return _checked(response, name)
+            time.sleep(RETRY_S)
 
     def _object(self, objects: Any, object_id: str) -> Any:
         for obj in objects.objects:
@@ -132,7 +143,7 @@ class GraphClient:
     # ------------------------------------------------------------------------------------------- stages
 
     def segment(self, instruction: str, timeout_s: float) -> Any:
-        return self._call("segment_objects", SegmentObjects.Request(), timeout_s).objects
+        return self._call("segment_objects", SegmentObjects.Request(), timeout_s, retry_not_ready=True).objects
 
     def decompose(self, instruction: str, objects: Any, timeout_s: float):
         req = DecomposeTask.Request(instruction=instruction, objects=objects, robot=self.config.robot)
@@ -156,6 +167,9 @@ class GraphClient:
         local = (points - t_obj[:3, 3]) @ t_obj[:3, :3]
         others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
         obstacles = np.concatenate(others) if others else np.zeros((0, 3), np.float32)
+        if len(obstacles):  # what the object rests on or leans against is touching it, not in its way
+            near, _ = cKDTree(points).query(obstacles, distance_upper_bound=self.config.support_clearance_m)
+            obstacles = obstacles[~np.isfinite(near)]
         every = np.concatenate([points, obstacles, pose_array_to_array(subtask.waypoints)[:, :3]])
         lo, hi = every.min(axis=0) - self.config.workspace_margin_m, every.max(axis=0) + self.config.workspace_margin_m
         frame = obj.header.frame_id

@@ -31,6 +31,7 @@ def graph_command(graph: Path, args: argparse.Namespace) -> list[str]:
     """The ``contact_launch`` command line that brings the task graph up for these arguments."""
     overrides = {"sim.robot": args.robot, "sim.scene": args.scene, "sim.seed": args.seed,
                  "task_decomposer.backend": args.backend, "task_runner.robot": args.robot,
+                 "grasp_executor.robot": args.robot,
                  "task_runner.runs_dir": str(Path(args.runs_dir).resolve())}
     cmd = [sys.executable, "-m", "contact_common.bringup", str(graph)]
     for key, value in overrides.items():
