@@ -215,3 +215,63 @@ def test_without_egl_the_render_worker_falls_back_to_tiny(monkeypatch):
         world.close()
     with pytest.raises(RuntimeError, match="renderer opengl"):
         render_worker("opengl")
+
+
+def test_segmentation_is_rendered_only_for_the_frames_that_ask(gl_client):
+    """A frame without segmentation keeps its colour and depth; with it, the ids are those of a full render."""
+    gl, info = gl_client
+    world, T, worker = render_worker("opengl")
+    mirror = SimWorld(WorldSpec(robot="flexiv_leap", scene="tabletop"), client=gl)
+    try:
+        world.step(50)  # the objects settle a little: the snapshot, not the spec, decides the frame
+        snap = world.snapshot()
+        full = worker.render(snap, [], T, segmentation=True)
+        bare = worker.render(snap, [], T, segmentation=False)
+        assert bare.segmentation is None and full.segmentation is not None
+        assert np.array_equal(bare.rgb, full.rgb)
+        assert np.array_equal(bare.depth_m, full.depth_m, equal_nan=True)
+        mirror.apply_snapshot(snap)
+        camera = PybulletCamera(worker.camera.intrinsics, worker.camera.near_m, worker.camera.far_m, "opengl",
+                                depth_bits=info.depth_bits)
+        reference = camera.render(gl, T)
+        assert np.array_equal(full.segmentation, reference.segmentation)
+        assert len(np.unique(full.segmentation)) > 3  # the robot, the table, objects: not a blank view
+    finally:
+        worker.close()
+        world.close()
+
+
+def test_the_cell_asks_for_segmentation_only_while_it_is_wanted(egl_works):
+    import threading
+    import time
+
+    from sim_bridge.core.cell import CameraSettings, SimCell
+
+    cell = SimCell(WorldSpec(robot="flexiv_leap", scene="tabletop"), CameraSettings(160, 120))
+    wanted, frames = threading.Event(), []
+    errors = []
+    cell.start(real_time_factor=1.0, clock_period_s=0.1, on_clock=lambda t: None, camera_period_s=0.05,
+               on_frame=lambda frame, t: frames.append(frame), on_camera_error=errors.append,
+               segmentation_wanted=wanted.is_set)
+
+    def wait_frames(n, timeout=60.0):
+        start, t0 = len(frames), time.monotonic()
+        while len(frames) < start + n and time.monotonic() - t0 < timeout:
+            time.sleep(0.02)
+        assert len(frames) >= start + n, f"only {len(frames) - start} frames in {timeout} s ({errors})"
+        return frames[start:]
+
+    try:
+        assert all(f.segmentation is None and np.isfinite(f.depth_m).mean() > 0.3 for f in wait_frames(3))
+        wanted.set()
+        later = wait_frames(4)[2:]  # the pipeline holds one frame asked for before
+        assert all(f.segmentation is not None for f in later)
+        table = cell.segmentation_table()
+        assert all(i in table or i < 0 for f in later for i in np.unique(f.segmentation))
+        wanted.clear()
+        assert all(f.segmentation is None for f in wait_frames(4)[2:])
+    finally:
+        cell.stop()
+        cell.close()
+    with pytest.raises(ValueError, match="segmentation must be one of"):
+        CameraSettings(segmentation="sometimes")

@@ -177,13 +177,20 @@ class PybulletCamera:
         self._projection = projection_matrix(intrinsics, near, far, _TINY_PIXEL_SHIFT)
 
     def render(
-        self, client: int, T_world_optical: np.ndarray, soft_colours: Mapping[int, Sequence[float]] | None = None
+        self,
+        client: int,
+        T_world_optical: np.ndarray,
+        soft_colours: Mapping[int, Sequence[float]] | None = None,
+        segmentation: bool | None = None,
     ) -> RgbdFrame:
         """One frame.  ``soft_colours``: body id → RGB(A) in [0, 1] of the soft bodies, which pybullet's
-        OpenGL renderer draws without their colour (white or black); OpenGL paints them (:func:`shade`)."""
+        OpenGL renderer draws without their colour (white or black); OpenGL paints them (:func:`shade`).
+        ``segmentation``: whether this frame gets the segmentation ids (None: the camera's setting); without
+        them OpenGL renders one pass less (unless it needs the ids to paint soft bodies)."""
+        wanted = self.segmentation if segmentation is None else bool(segmentation)
         if self.renderer == "tiny":
-            return self._render(client, T_world_optical, self.near, self.far, self.segmentation)
-        segmentation = self.segmentation or bool(soft_colours)
+            return self._render(client, T_world_optical, self.near, self.far, wanted)
+        segmentation = wanted or bool(soft_colours)
         planes = depth_passes(self.render_near(client, T_world_optical, soft_colours or ()), self.far, self.depth_bits)
         passes = [self._render(client, T_world_optical, n, f, segmentation) for n, f in pairwise(planes)]
         frame = passes[-1]
@@ -197,7 +204,7 @@ class PybulletCamera:
             mask = (frame.segmentation & 0xFFFFFF) == body
             if mask.any():
                 frame.rgb[mask] = shade(frame.depth_m, mask, self.intrinsics, T_world_optical, colour)
-        if not self.segmentation:
+        if not wanted:
             frame.segmentation = None
         return frame
 

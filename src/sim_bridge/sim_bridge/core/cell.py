@@ -29,6 +29,7 @@ from sim_bridge.core.scene_config import object_types
 from sim_bridge.core.world import SimRobotBackend, SimWorld, WorldSpec
 
 OPTICAL_FRAME = "camera_color_optical_frame"
+SEGMENTATION_CHOICES = ("auto", "always", "never")
 DEFAULT_VIEW = ((-1.5, 0.0, 1.6), (0.0, 0.0, 0.75), 58.0)  # eye, target [m], vertical fov [deg]: no scene view
 
 
@@ -43,8 +44,13 @@ class CameraSettings:
     target: tuple[float, float, float] | None = None
     depth_noise_std_m: float = 0.0  # at 1 m, growing with depth squared
     depth_dropout: float = 0.0
-    segmentation: bool = True  # render the segmentation ids (ground truth) too
+    segmentation: str = "auto"  # the segmentation ids (ground truth): always, never, auto = while someone wants them
     renderer: str = "auto"  # auto (OpenGL through EGL, else TinyRenderer), opengl or tiny
+
+    def __post_init__(self) -> None:
+        if self.segmentation not in SEGMENTATION_CHOICES:
+            choices = ", ".join(SEGMENTATION_CHOICES)
+            raise ValueError(f"segmentation must be one of {choices}, got {self.segmentation!r}")
 
 
 @dataclass(frozen=True)
@@ -112,8 +118,12 @@ class SimCell:
 
     def start(self, *, real_time_factor: float, clock_period_s: float, on_clock: Callable[[float], None],
               camera_period_s: float | None = None, on_frame: Callable[[RgbdFrame, float], None] | None = None,
-              on_camera_error: Callable[[Exception], None] | None = None) -> None:
+              on_camera_error: Callable[[Exception], None] | None = None,
+              segmentation_wanted: Callable[[], bool] = lambda: True) -> None:
         """Start the physics loop and, with ``camera_period_s``, the render worker and the camera loop.
+
+        With segmentation ``auto`` each frame gets the segmentation ids while ``segmentation_wanted()`` (the node:
+        while ``camera/segmentation`` has a subscriber); frames without them skip OpenGL's segmentation pass.
 
         Raises ``RuntimeError`` when the render worker cannot start (``ValueError`` for an unknown renderer);
         ``self.render.renderer`` / ``.summary`` / ``.fallback`` then say which renderer runs and why.
@@ -122,10 +132,11 @@ class SimCell:
                                                                            on_clock), name="sim-physics",
                                           daemon=True)]
         if camera_period_s is not None:
-            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.camera.segmentation)
+            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.camera.segmentation != "never")
             self.render = RenderWorker(self.spec, camera, renderer=self.camera.renderer)
             self._threads.append(threading.Thread(target=self._camera_loop, args=(camera_period_s, on_frame,
-                                                                                  on_camera_error),
+                                                                                  on_camera_error,
+                                                                                  segmentation_wanted),
                                                   name="sim-camera", daemon=True))
         for thread in self._threads:
             thread.start()
@@ -153,7 +164,7 @@ class SimCell:
             if rtf > 0 and self.world.time_s - (sim0 + (time.monotonic() - wall0) * rtf) < -1.0:
                 wall0, sim0 = time.monotonic(), self.world.time_s  # more than 1 s behind: do not race
 
-    def _camera_loop(self, period: float, on_frame, on_error) -> None:
+    def _camera_loop(self, period: float, on_frame, on_error, segmentation_wanted) -> None:
         next_t = time.monotonic()
         sent_ops, world = 0, self.world
         while not self._stop.is_set():
@@ -164,7 +175,9 @@ class SimCell:
                 ops = world.ops[sent_ops:]
                 sent_ops = len(world.ops)
             try:  # the worker renders this snapshot while the last one's frame is published
-                done = self.render.exchange(snapshot, ops, self.T_world_optical)
+                mode = self.camera.segmentation
+                seg = mode == "always" or (mode == "auto" and bool(segmentation_wanted()))
+                done = self.render.exchange(snapshot, ops, self.T_world_optical, segmentation=seg)
             except (RuntimeError, OSError, EOFError) as exc:
                 if not self._stop.is_set():
                     on_error(exc)

@@ -127,11 +127,12 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
                 mirror = _Mirror(request[1], renderer, log_path)
                 conn.send(("ok", None))
             elif kind == "render":
-                _, snapshot, ops, T_world_optical = request
+                _, snapshot, ops, T_world_optical, segmentation = request
                 if ops:
                     mirror.world.replay(ops)
                 mirror.world.apply_snapshot(snapshot)
-                conn.send(("frame", camera_.render(mirror.client, T_world_optical, mirror.soft_colours())))
+                frame = camera_.render(mirror.client, T_world_optical, mirror.soft_colours(), segmentation)
+                conn.send(("frame", frame))
         except Exception:  # noqa: BLE001 - the owner logs it and carries on
             conn.send(("error", traceback.format_exc(limit=3)))
     mirror.close()
@@ -226,19 +227,24 @@ class RenderWorker:
         said = f": {lines[-1]}" if lines else ""
         return f"render worker exited (status {self._proc.exitcode}){said}"
 
-    def render(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0) -> RgbdFrame:
-        """The frame of ``snapshot`` (after the ``ops`` since the last request), waiting for it."""
+    def render(
+        self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0, segmentation: bool | None = None
+    ) -> RgbdFrame:
+        """The frame of ``snapshot`` (after the ``ops`` since the last request), waiting for it.
+        ``segmentation``: whether it gets the segmentation ids (None: ``CameraSpec.segmentation``)."""
         with self._lock:
             self._drain(timeout_s)
-            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical), segmentation))
             return self._reply(timeout_s, "frame")
 
-    def exchange(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0):
+    def exchange(
+        self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0, segmentation: bool | None = None
+    ):
         """Pipelined :meth:`render`: queue ``snapshot``'s frame and return the one queued before it, as
         (its snapshot's ``time_s``, frame); None on the first call.  The worker renders the next frame
         while the caller publishes this one."""
         with self._lock:
-            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical), segmentation))
             self._queued.append(snapshot.time_s)
             if len(self._queued) < 2:
                 return None

@@ -75,7 +75,8 @@ class SimNode(Node):
         try:
             self.cell.start(real_time_factor=float(p["real_time_factor"]), on_clock=self._on_clock,
                             clock_period_s=1.0 / max(float(p["clock_rate_hz"]), 1e-3), camera_period_s=camera_period_s,
-                            on_frame=self._on_frame, on_camera_error=self._on_camera_error)
+                            on_frame=self._on_frame, on_camera_error=self._on_camera_error,
+                            segmentation_wanted=self._camera_pubs["segmentation"].get_subscription_count)
         except (RuntimeError, ValueError) as exc:  # the render worker did not start
             raise NodeStartError(str(exc)) from None
         if (render := self.cell.render) is not None:  # which renderer runs: logged and read back as the parameter
@@ -89,9 +90,8 @@ class SimNode(Node):
         self._clock_pub.publish(messages.clock_message(time_s))
 
     def _on_frame(self, frame, time_s: float) -> None:
-        seg = frame.segmentation if self.p["publish_segmentation"] else None
-        msgs = messages.camera_messages(frame.rgb, self.cell.noisy_depth(frame.depth_m), seg, self.cell.intrinsics,
-                                        self.p["depth_format"], to_stamp(round(time_s * 1e9)))
+        msgs = messages.camera_messages(frame.rgb, self.cell.noisy_depth(frame.depth_m), frame.segmentation,
+                                        self.cell.intrinsics, self.p["depth_format"], to_stamp(round(time_s * 1e9)))
         for role, msg in msgs.items():  # info, colour, depth, segmentation
             self._camera_pubs[role].publish(msg)
         self.frames_published += 1

@@ -27,7 +27,8 @@ INTERFACE = NodeInterface(
         Param("depth_format", "16UC1", "16UC1 (millimetres, like a RealSense) or 32FC1 (metres)"),
         Param("depth_noise_std_m", 0.0, "Gaussian depth noise at 1 m [m], growing with depth squared"),
         Param("depth_dropout", 0.0, "fraction of depth pixels dropped (0 = no return)"),
-        Param("publish_segmentation", True, "publish camera/segmentation (ground truth, simulation only)"),
+        Param("publish_segmentation", "auto", "camera/segmentation (sim ground truth): always, never, or auto = "
+              "rendered and published while it has a subscriber (OpenGL renders a pass less without it)"),
         Param("clock_rate_hz", 100.0, "/clock publication rate [Hz of simulated time]"),
         Param("joint_state_rate_hz", 125.0, "joint_states rate [Hz] (nominal; >= 100 Hz delivered under load)"),
         Param("control_rate_hz", 100.0, "trajectory control loop rate [Hz]"),
