@@ -21,7 +21,8 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
-  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet -->
+  <exec_depend>python3-open3d</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet, trimesh -->
 
   <test_depend>python3-pytest</test_depend>
   <test_depend>python3-opencv</test_depend>

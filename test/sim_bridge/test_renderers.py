@@ -275,3 +275,68 @@ def test_the_cell_asks_for_segmentation_only_while_it_is_wanted(egl_works):
         cell.close()
     with pytest.raises(ValueError, match="segmentation must be one of"):
         CameraSettings(segmentation="sometimes")
+
+
+def test_render_urdf_decimates_visual_meshes_only(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from contact_description import load_robot
+    from sim_bridge.core.render_meshes import render_urdf, triangle_count
+
+    source = load_robot("flexiv_leap").urdf_path
+    assert render_urdf(source, 0, tmp_path) == source
+    out = render_urdf(source, 1500, tmp_path)
+    full, light = ET.parse(source).getroot(), ET.parse(out).getroot()
+    assert [e.get("name") for e in full.iter("link")] == [e.get("name") for e in light.iter("link")]
+    assert [ET.tostring(e) for e in full.iter("joint")] == [ET.tostring(e) for e in light.iter("joint")]
+    assert [ET.tostring(e) for e in full.iter("collision")] == [ET.tostring(e) for e in light.iter("collision")]
+    before = [triangle_count(m.get("filename")) for v in full.iter("visual") for m in v.iter("mesh")]
+    after = [triangle_count(m.get("filename")) for v in light.iter("visual") for m in v.iter("mesh")]
+    assert max(after) <= 1500 and sum(after) < 0.3 * sum(before)
+    assert all(a == b for a, b in zip(after, before, strict=True) if b <= 1500)  # small meshes stay whole
+    cached = sorted((tmp_path / "render_meshes").iterdir())
+    stamps = [f.stat().st_mtime_ns for f in cached]
+    assert render_urdf(source, 1500, tmp_path) == out  # the second time from the cache, nothing rewritten
+    assert [f.stat().st_mtime_ns for f in sorted((tmp_path / "render_meshes").iterdir())] == stamps
+
+
+@pytest.mark.parametrize("robot", ["flexiv_leap", "movo"])
+def test_decimated_visual_meshes_keep_depth_and_physics(robot, gl_client):
+    """The camera's decimated robot (render_mesh_budget, default) against the full meshes on the kitchen view.
+
+    Tolerance, by body: scene objects exactly as between the renderers (their shapes are primitives and small
+    procedural meshes, under the budget): depth within 1 mm off silhouettes; the robot, whose fine mesh detail
+    decimation smooths, within 2 mm on >= 99 % of its pixels and 5 mm on >= 99.5 % (measured at the default
+    budget: 99.7 % within 1 mm, 99.9 % within 5 mm); ids differ only at silhouettes.
+    """
+    from sim_bridge.core.render_meshes import DEFAULT_BUDGET
+    from sim_bridge.core.scene import decode_segmentation
+
+    gl, info = gl_client
+    spec = WorldSpec(robot=robot, scene="kitchen")
+    frames, boxes, files = [], [], []
+    for budget in (0, DEFAULT_BUDGET):
+        world = SimWorld(spec, client=gl, render_mesh_budget=budget)  # rebuilds the client's world
+        view = world.scene.config.view
+        intr = Intrinsics.from_fov(640, 480, math.radians(view.fov_deg))
+        T = look_at(view.eye, view.target, view.up)
+        frames.append(PybulletCamera(intr, 0.05, 6.0, "opengl", depth_bits=info.depth_bits).render(gl, T))
+        bodies = [p.getBodyUniqueId(i, physicsClientId=gl) for i in range(p.getNumBodies(physicsClientId=gl))]
+        boxes.append([p.getAABB(b, ln, physicsClientId=gl) for b in bodies
+                      for ln in range(-1, p.getNumJoints(b, physicsClientId=gl))])
+        robot_id = world.robot_id
+        files.append({v[4].decode() for v in p.getVisualShapeData(robot_id, physicsClientId=gl) if v[2] == p.GEOM_MESH})
+    assert np.allclose(boxes[0], boxes[1], atol=0.0), "collision shapes changed"
+    assert not any("render_meshes" in f for f in files[0]) and any("render_meshes" in f for f in files[1])
+    full, light = frames
+    body, _ = decode_segmentation(full.segmentation)
+    edge = boundary(full.depth_m, full.segmentation) | boundary(light.depth_m, light.segmentation)
+    both = np.isfinite(full.depth_m) & np.isfinite(light.depth_m)
+    err = np.abs(full.depth_m - light.depth_m)
+    on_robot, on_objects = both & (body == robot_id), both & (body != robot_id)
+    assert on_robot.sum() > 5000, "the robot is in view"
+    assert np.mean(err[on_robot] <= 2e-3) >= 0.99 and np.mean(err[on_robot] <= 5e-3) >= 0.995
+    off = on_objects & (err > 1e-3)
+    assert off.sum() <= 1e-4 * on_objects.sum() and not np.any(off & ~edge)
+    differ = (full.segmentation != light.segmentation) & ~edge
+    assert differ.sum() <= 1e-3 * differ.size

@@ -52,7 +52,7 @@ def camera_settings(p: Mapping[str, Any]) -> CameraSettings:
     return CameraSettings(int(p["camera_width"]), int(p["camera_height"]), float(p["camera_fov_deg"]),
                           _triple(p, "camera_eye"), _triple(p, "camera_target"),
                           float(p["depth_noise_std_m"]), float(p["depth_dropout"]),
-                          str(p["publish_segmentation"]), str(p["renderer"]))
+                          str(p["publish_segmentation"]), str(p["renderer"]), int(p["render_mesh_budget"]))
 
 
 def clock_message(time_s: float) -> Clock:

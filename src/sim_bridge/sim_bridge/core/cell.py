@@ -24,6 +24,7 @@ from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError
 from sim_bridge.core.camera import RgbdFrame, look_at, noisy_depth
 from sim_bridge.core.contact_forces import apply_contact_forces
+from sim_bridge.core.render_meshes import DEFAULT_BUDGET
 from sim_bridge.core.render_worker import CameraSpec, RenderWorker
 from sim_bridge.core.scene_config import object_types
 from sim_bridge.core.world import SimRobotBackend, SimWorld, WorldSpec
@@ -46,8 +47,11 @@ class CameraSettings:
     depth_dropout: float = 0.0
     segmentation: str = "auto"  # the segmentation ids (ground truth): always, never, auto = while someone wants them
     renderer: str = "auto"  # auto (OpenGL through EGL, else TinyRenderer), opengl or tiny
+    render_mesh_budget: int = DEFAULT_BUDGET  # visual triangles per mesh the camera renders; 0 = the full meshes
 
     def __post_init__(self) -> None:
+        if self.render_mesh_budget < 0:
+            raise ValueError(f"render_mesh_budget must be >= 0 (0 = full meshes), got {self.render_mesh_budget}")
         if self.segmentation not in SEGMENTATION_CHOICES:
             choices = ", ".join(SEGMENTATION_CHOICES)
             raise ValueError(f"segmentation must be one of {choices}, got {self.segmentation!r}")
@@ -132,7 +136,8 @@ class SimCell:
                                                                            on_clock), name="sim-physics",
                                           daemon=True)]
         if camera_period_s is not None:
-            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.camera.segmentation != "never")
+            camera = CameraSpec(self.intrinsics, self.T_world_optical, segmentation=self.camera.segmentation != "never",
+                                render_mesh_budget=self.camera.render_mesh_budget)
             self.render = RenderWorker(self.spec, camera, renderer=self.camera.renderer)
             self._threads.append(threading.Thread(target=self._camera_loop, args=(camera_period_s, on_frame,
                                                                                   on_camera_error,

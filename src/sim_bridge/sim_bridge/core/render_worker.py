@@ -44,13 +44,14 @@ class CameraSpec:
     T_world_optical: np.ndarray
     near_m: float = 0.05
     far_m: float = 6.0
-    segmentation: bool = True
+    segmentation: bool = True  # frames get the segmentation ids unless a request says otherwise
+    render_mesh_budget: int = 0  # visual triangles per mesh in the mirror (sim_bridge.core.render_meshes); 0 = all
 
 
 class _Mirror:
     """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it."""
 
-    def __init__(self, spec, renderer: str, log_path: str | None):
+    def __init__(self, spec, renderer: str, log_path: str | None, render_mesh_budget: int = 0):
         import pybullet as p
 
         from sim_bridge.core import egl
@@ -62,7 +63,7 @@ class _Mirror:
             self.client = p.connect(p.DIRECT)
         self._log_path = log_path
         try:
-            self.world = SimWorld(spec, client=self.client)
+            self.world = SimWorld(spec, client=self.client, render_mesh_budget=render_mesh_budget)
         except Exception:
             self.close()
             raise
@@ -97,7 +98,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
         pass
     _keep_freed_memory()
     try:
-        mirror = _Mirror(spec, renderer, log_path)
+        mirror = _Mirror(spec, renderer, log_path, camera.render_mesh_budget)
         conn.send(("renderer", mirror.info.describe() if mirror.info else "TinyRenderer"))
         camera_ = PybulletCamera(
             camera.intrinsics,
@@ -124,7 +125,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
         try:
             if kind == "reset":
                 mirror.close()
-                mirror = _Mirror(request[1], renderer, log_path)
+                mirror = _Mirror(request[1], renderer, log_path, camera.render_mesh_budget)
                 conn.send(("ok", None))
             elif kind == "render":
                 _, snapshot, ops, T_world_optical, segmentation = request

@@ -35,6 +35,7 @@ import numpy as np
 
 from contact_common.errors import ContactError
 from sim_bridge.core import deformables, objects
+from sim_bridge.core.render_meshes import render_urdf
 from sim_bridge.core.scene_config import (
     OBJECT_TYPES,
     ObjectConfig,
@@ -96,8 +97,11 @@ class SceneObject:
 class Scene:
     """A built scene in one pybullet client.  Use :func:`build_scene` to make one."""
 
-    def __init__(self, client: int, config: SceneConfig, seed: int, cache_dir: Path | None = None):
+    def __init__(
+        self, client: int, config: SceneConfig, seed: int, cache_dir: Path | None = None, render_mesh_budget: int = 0
+    ):
         self.client = client
+        self.render_mesh_budget = render_mesh_budget  # > 0: URDF files' visual meshes decimated (render_meshes)
         self.config = config
         self.seed = seed
         self.cache_dir = cache_dir
@@ -337,18 +341,23 @@ class Scene:
 
 
 def build_scene(
-    client_id: int, config: SceneConfig | str | os.PathLike, seed: int = 0, cache_dir: Path | None = None
+    client_id: int,
+    config: SceneConfig | str | os.PathLike,
+    seed: int = 0,
+    cache_dir: Path | None = None,
+    render_mesh_budget: int = 0,
 ) -> Scene:
     """Build a scene into a pybullet client (its world is reset first); same seed, same scene.
 
     ``config`` may also be a scene name or file.  Procedural meshes and URDFs go to ``cache_dir``
-    (default :func:`sim_bridge.core.meshes.cache_dir`).
+    (default :func:`sim_bridge.core.meshes.cache_dir`).  ``render_mesh_budget`` > 0: the visual meshes of URDF-file
+    objects decimated to that many triangles each (a camera's mirror world, :mod:`sim_bridge.core.render_meshes`).
     """
     if not isinstance(config, SceneConfig):
         config = load_scene_config(config)
     if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
         raise ContactError("INVALID_INPUT", f"seed must be a non-negative integer, got {seed!r}")
-    scene = Scene(client_id, config, int(seed), cache_dir)
+    scene = Scene(client_id, config, int(seed), cache_dir, render_mesh_budget)
     _build(scene)
     return scene
 
@@ -523,7 +532,7 @@ def _load_urdf_file(
     try:
         with deformables.quiet_stdout():
             body = p.loadURDF(
-                params.file,
+                str(render_urdf(params.file, scene.render_mesh_budget, scene.cache_dir)),
                 pos,
                 orn,
                 useFixedBase=fixed,

@@ -24,6 +24,7 @@ import numpy as np
 
 from contact_common.errors import ContactError
 from hand_controller.core.backend import JointStateSample
+from sim_bridge.core.render_meshes import render_urdf
 from sim_bridge.core.scene import build_scene, segmentation_value
 from sim_bridge.core.scene_config import SceneConfigError
 from sim_bridge.core.scene_library import SceneNotFoundError, load_scene_config
@@ -62,7 +63,9 @@ class WorldSnapshot:
 class SimWorld:
     """One pybullet world: scene + robot + clock.  Take ``lock`` around every use from threads."""
 
-    def __init__(self, spec: WorldSpec, client: int | None = None):
+    def __init__(self, spec: WorldSpec, client: int | None = None, render_mesh_budget: int = 0):
+        """``render_mesh_budget`` > 0: visual meshes decimated to that many triangles each, for a camera's mirror
+        world (:mod:`sim_bridge.core.render_meshes`; collision shapes and physics unchanged); 0: the full meshes."""
         import pybullet as p
 
         from contact_description import load_robot
@@ -83,7 +86,8 @@ class SimWorld:
             raise ContactError("SCENE_NOT_FOUND", str(exc).strip("'\"")) from None
         except SceneConfigError as exc:
             raise ContactError("INVALID_INPUT", str(exc)) from None
-        self.scene = build_scene(self.client, scene_config, spec.seed)
+        self.render_mesh_budget = int(render_mesh_budget)
+        self.scene = build_scene(self.client, scene_config, spec.seed, render_mesh_budget=self.render_mesh_budget)
         self._load_robot()
         self.ops: list[tuple] = []  # run-time changes, replayed by mirrors (spawn/remove)
 
@@ -111,7 +115,7 @@ class SimWorld:
                 0, shape, visual, [xyz[0], xyz[1], xyz[2] / 2], physicsClientId=self.client
             )
         self.robot_id = p.loadURDF(
-            str(self.robot.urdf_path),
+            str(render_urdf(self.robot.urdf_path, self.render_mesh_budget)),
             xyz,
             quat,
             useFixedBase=True,

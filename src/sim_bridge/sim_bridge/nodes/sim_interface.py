@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from contact_common.node import Endpoint, NodeInterface, Param
+from sim_bridge.core.render_meshes import DEFAULT_BUDGET
 
 INTERFACE = NodeInterface(
     package="sim_bridge",
@@ -18,6 +19,8 @@ INTERFACE = NodeInterface(
         Param("robot_base_rpy", [0.0], "robot base roll, pitch, yaw [rad]; one element = the robot's default"),
         Param("camera_enabled", True, "render and publish the RGB-D camera"),
         Param("renderer", "auto", "camera: auto (OpenGL via EGL, else tiny), opengl or tiny; reads back the one used"),
+        Param("render_mesh_budget", DEFAULT_BUDGET, "camera: triangles per visual mesh it renders (decimated copies; "
+              "collisions and physics keep the full meshes); 0 = the full meshes"),
         Param("camera_width", 640, "image width [px]"),
         Param("camera_height", 480, "image height [px]"),
         Param("camera_rate_hz", 10.0, "frame rate target [Hz]; rendering bounds it (bench/sim.py: 7-14 Hz at 640x480)"),
