@@ -1,19 +1,23 @@
 #!/usr/bin/env python3
 """sim_node rates: RGB-D frames and joint states received by a second process, per camera renderer.
 
-For each (robot, scene, resolution) it starts ``sim_node`` once per renderer (``renderer:=tiny``,
-``renderer:=opengl``) on a private ROS domain, waits until its topics match, then counts for
-``--seconds`` what arrives: colour and depth images (sensor-data QoS) and ``joint_states``.  While
-it counts, a trajectory goal runs on the arm so the rates are those of a working cell, not an idle
-one.  The renderer each node reports (its ``renderer`` parameter) is checked.
+For each (robot, scene, resolution, segmentation subscriber or not) it starts ``sim_node`` once per
+renderer (``renderer:=tiny``, ``renderer:=opengl``) and visual-mesh budget (``render_mesh_budget``: 0 = the full
+meshes, and the default decimation) on a private ROS domain, waits until its topics match, then counts for
+``--seconds`` what arrives: colour and depth images (sensor-data QoS), ``joint_states`` and, with
+``--segmentation on``, ``camera/segmentation`` (subscribed, so ``publish_segmentation:=auto`` renders it).
+While it counts, a trajectory goal runs on the arm so the rates are those of a working cell, not an idle one.
+The renderer each node reports (its ``renderer`` parameter) is checked.
 
     python bench/sim.py [--seconds 8] [--robots flexiv_leap movo] [--scenes kitchen tabletop]
-                        [--resolutions 640x480 320x240] [--renderers tiny opengl]
+                        [--resolutions 640x480 320x240] [--renderers tiny opengl] [--budgets 0 2000]
+                        [--segmentation off on]
 
-Prints one line per (robot, scene, resolution) with the renderers side by side and the ratio of
-their RGB-D rates (OpenGL / TinyRenderer), then one JSON line last.  Each renderer's CPU time per
-frame (the render worker's, from /proc) comes with it: on a machine shared with other work the
-rates follow the load, the CPU cost per frame much less.
+Prints one line per (robot, scene, resolution, segmentation) with the configurations side by side, the ratio of
+OpenGL's RGB-D rate to TinyRenderer's at the same budget, and ``default/tiny-full``: sim_node's defaults (OpenGL,
+the default budget) against TinyRenderer on the full meshes (the camera before issue 18); one JSON line last.
+Each configuration's CPU time per frame (the render worker's, from /proc) comes with it: on a machine shared with
+other work the rates follow the load, the CPU cost per frame much less.
 """
 
 from __future__ import annotations
@@ -46,7 +50,8 @@ def cpu_seconds(pid: int) -> dict[int, float]:
     return out
 
 
-def measure(robot: str, scene: str, width: int, height: int, renderer: str, seconds: float, env: dict) -> dict:
+def measure(robot: str, scene: str, width: int, height: int, renderer: str, budget: int, segmentation: bool,
+            seconds: float, env: dict) -> dict:
     import rclpy
     from control_msgs.action import FollowJointTrajectory
     from rclpy.action import ActionClient
@@ -73,6 +78,8 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
         "camera_rate_hz:=30.0",
         "-p",
         f"renderer:={renderer}",
+        "-p",
+        f"render_mesh_budget:={budget}",
     ]
     proc = subprocess.Popen(cmd, env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, start_new_session=True)
     context = rclpy.Context()
@@ -82,10 +89,11 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
     executor.add_node(node)
     spin = threading.Thread(target=executor.spin, daemon=True)
     spin.start()
-    stamps: dict[str, list[float]] = {"color": [], "depth": [], "joint_states": []}
+    stamps: dict[str, list[float]] = {"color": [], "depth": [], "segmentation": [], "joint_states": []}
     # Images are only counted: taken serialized (raw), so that deserialising megabytes per frame does not
     # keep this process's executor from the joint states.
-    for key, topic in (("color", "camera/color/image_raw"), ("depth", "camera/aligned_depth_to_color/image_raw")):
+    images = [("color", "camera/color/image_raw"), ("depth", "camera/aligned_depth_to_color/image_raw")]
+    for key, topic in images + ([("segmentation", "camera/segmentation")] if segmentation else []):
         node.create_subscription(
             Image, topic, lambda m, key=key: stamps[key].append(time.monotonic()), SENSOR_DATA, raw=True
         )
@@ -145,8 +153,11 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
         "scene": scene,
         "resolution": f"{width}x{height}",
         "renderer": renderer,
+        "render_mesh_budget": budget,
+        "segmentation_subscribed": segmentation,
         "color_hz": rates["color"],
         "depth_hz": rates["depth"],
+        "segmentation_hz": rates["segmentation"],
         "joint_states_hz": rates["joint_states"],
         "node_cpu_percent": 100.0 * node_cpu / seconds,
         "render_cpu_ms_per_frame": 1e3 * sum(used.values()) / frames,  # the render worker (the node's children)
@@ -154,13 +165,23 @@ def measure(robot: str, scene: str, width: int, height: int, renderer: str, seco
     }
 
 
+def rgbd_hz(row: dict) -> float:
+    return min(row["color_hz"], row["depth_hz"])
+
+
 def main() -> int:
+    from sim_bridge.core.render_meshes import DEFAULT_BUDGET
+
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--seconds", type=float, default=8.0)
     parser.add_argument("--robots", nargs="+", default=["flexiv_leap", "movo"])
     parser.add_argument("--scenes", nargs="+", default=["kitchen", "tabletop"])
     parser.add_argument("--resolutions", nargs="+", default=["640x480", "320x240"])
     parser.add_argument("--renderers", nargs="+", default=["tiny", "opengl"], choices=["tiny", "opengl"])
+    parser.add_argument("--budgets", nargs="+", type=int, default=[0, DEFAULT_BUDGET],
+                        help="render_mesh_budget values (0 = full meshes)")
+    parser.add_argument("--segmentation", nargs="+", default=["off", "on"], choices=["off", "on"],
+                        help="without / with a camera/segmentation subscriber")
     args = parser.parse_args()
 
     from contact_common.testing import claim_domain_id, isolated_env
@@ -183,22 +204,27 @@ def main() -> int:
         for scene in args.scenes:
             for res in args.resolutions:
                 w, h = (int(v) for v in res.split("x"))
-                by = {r: measure(robot, scene, w, h, r, args.seconds, env) for r in args.renderers}
-                rows.extend(by.values())
-                cells = "  ".join(
-                    f"{r} {row['color_hz']:5.1f}/{row['depth_hz']:5.1f} Hz (joints {row['joint_states_hz']:5.1f} Hz, "
-                    f"render CPU {row['render_cpu_ms_per_frame']:4.0f} ms/frame)"
-                    for r, row in by.items()
-                )
-                pair = {"robot": robot, "scene": scene, "resolution": res}
-                if {"tiny", "opengl"} <= by.keys():
-                    rate = {r: min(by[r]["color_hz"], by[r]["depth_hz"]) for r in ("tiny", "opengl")}
-                    pair["ratio"] = rate["opengl"] / rate["tiny"] if rate["tiny"] > 0 else float("inf")
-                    cpu = {r: by[r]["render_cpu_ms_per_frame"] for r in ("tiny", "opengl")}
-                    pair["cpu_ratio"] = cpu["tiny"] / cpu["opengl"] if cpu["opengl"] > 0 else float("inf")
-                    cells += f"  ratio {pair['ratio']:.2f}x (CPU per frame {pair['cpu_ratio']:.2f}x)"
-                pairs.append(pair)
-                print(f"{robot:<14} {scene:<10} {res:>8}  colour/depth: {cells}", flush=True)
+                for seg in args.segmentation:
+                    by = {(r, b): measure(robot, scene, w, h, r, b, seg == "on", args.seconds, env)
+                          for b in args.budgets for r in args.renderers}
+                    rows.extend(by.values())
+                    cells = "  ".join(
+                        f"{r}/{'full' if b == 0 else b} {rgbd_hz(row):5.1f} Hz"
+                        f" (joints {row['joint_states_hz']:5.1f} Hz,"
+                        f" render CPU {row['render_cpu_ms_per_frame']:4.0f} ms/frame)"
+                        for (r, b), row in by.items()
+                    )
+                    pair = {"robot": robot, "scene": scene, "resolution": res, "segmentation": seg}
+                    for b in args.budgets:
+                        if ("tiny", b) in by and ("opengl", b) in by and rgbd_hz(by["tiny", b]) > 0:
+                            pair[f"ratio_budget_{b}"] = rgbd_hz(by["opengl", b]) / rgbd_hz(by["tiny", b])
+                            cells += f"  ratio@{'full' if b == 0 else b} {pair[f'ratio_budget_{b}']:.2f}x"
+                    if ("tiny", 0) in by and ("opengl", DEFAULT_BUDGET) in by and rgbd_hz(by["tiny", 0]) > 0:
+                        default, before = by["opengl", DEFAULT_BUDGET], by["tiny", 0]
+                        pair["ratio_default_vs_tiny_full"] = rgbd_hz(default) / rgbd_hz(before)
+                        cells += f"  default/tiny-full {pair['ratio_default_vs_tiny_full']:.2f}x"
+                    pairs.append(pair)
+                    print(f"{robot:<12} {scene:<8} {res:>7} seg {seg:<3} RGB-D: {cells}", flush=True)
     lock.close()
     load = os.getloadavg()[0]
     print(f"load average (1 min) at the end: {load:.1f} on {os.cpu_count()} cores", flush=True)
