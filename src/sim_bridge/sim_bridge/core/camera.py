@@ -97,11 +97,14 @@ def projection_matrix(
 
 
 def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """OpenGL depth-buffer values in [0, 1] → metric depth along the optical axis; far plane → NaN."""
-    d = np.asarray(buffer, dtype=np.float64)
-    z = far * near / (far - (far - near) * d)
-    z[d >= 1.0 - 1e-7] = np.nan
-    return z.astype(np.float32)
+    """OpenGL depth-buffer values in [0, 1] → metric depth along the optical axis (float32); far plane → NaN.
+
+    In float32 (the buffer's own precision), written as ``f n / (f (1 - d) + n d)``: ``1 - d`` is exact for the
+    values near 1 that far surfaces have, so the result keeps float32's relative precision (~1e-7)."""
+    d = np.asarray(buffer, dtype=np.float32)
+    z = np.float32(far * near) / (np.float32(far) * (np.float32(1.0) - d) + np.float32(near) * d)
+    z[d >= np.float32(1.0 - 1e-7)] = np.nan
+    return z
 
 
 def depth_passes(near: float, far: float, depth_bits: int = 16, max_step_m: float = MAX_DEPTH_STEP_M) -> list[float]:
@@ -257,5 +260,9 @@ def noisy_depth(depth_m: np.ndarray, rng: np.random.Generator, sigma_m: float, d
 
 def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
     """Metric depth → 16UC1 millimetres as a RealSense publishes it (0 = no return)."""
-    mm = np.nan_to_num(np.asarray(depth_m, dtype=np.float64) * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(np.rint(mm), 0, 65535).astype(np.uint16)
+    depth = np.asarray(depth_m)
+    if depth.dtype not in (np.float32, np.float64):
+        depth = depth.astype(np.float64)
+    mm = np.rint(depth * depth.dtype.type(1000.0))  # in the image's own precision: no float64 copy of a float32 one
+    np.nan_to_num(mm, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(mm, 0, 65535, out=mm).astype(np.uint16)
