@@ -340,3 +340,31 @@ def test_decimated_visual_meshes_keep_depth_and_physics(robot, gl_client):
     assert off.sum() <= 1e-4 * on_objects.sum() and not np.any(off & ~edge)
     differ = (full.segmentation != light.segmentation) & ~edge
     assert differ.sum() <= 1e-3 * differ.size
+
+
+def test_the_near_plane_is_bounded_by_the_true_visual_shapes(gl_client):
+    """MOVO in the kitchen: the EGL client's visual shape data is unusable for most of its meshes; read from a plain
+    client with the same world, the near plane is the plain client's own, and one depth range covers the view."""
+    from sim_bridge.core.view_bounds import _shape_bounds
+
+    gl, info = gl_client
+    spec = WorldSpec(robot="movo", scene="kitchen")
+    SimWorld(spec, client=gl)  # built into the EGL client (which the fixture closes)
+    plain = SimWorld(spec)
+    try:
+        view = plain.scene.config.view
+        intr = Intrinsics.from_fov(640, 480, math.radians(view.fov_deg))
+        T = look_at(view.eye, view.target, view.up)
+        shapes = p.getVisualShapeData(plain.robot_id, physicsClientId=plain.client)
+        assert all(np.all(np.isfinite(_shape_bounds(s[2], s[3], s[4]))) for s in shapes)
+        camera = PybulletCamera(intr, 0.05, 6.0, "opengl", depth_bits=info.depth_bits)
+        camera.shapes_client = plain.client
+        near = camera.render_near(gl, T)
+        assert near == pytest.approx(PybulletCamera(intr, 0.05, 6.0, "opengl").render_near(plain.client, T))
+        assert len(depth_passes(near, 6.0, info.depth_bits)) == 2  # [near, far]: one pass
+        frame = camera.render(gl, T)
+        reference = PybulletCamera(intr, 0.05, 6.0, "tiny").render(plain.client, T)
+        both = np.isfinite(frame.depth_m) & np.isfinite(reference.depth_m)
+        assert np.mean(np.abs(frame.depth_m - reference.depth_m)[both] <= 1e-3) > 0.999
+    finally:
+        plain.close()

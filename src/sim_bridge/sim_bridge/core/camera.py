@@ -177,6 +177,7 @@ class PybulletCamera:
         self.renderer = renderer
         self.segmentation = segmentation
         self.depth_bits = depth_bits  # of OpenGL's depth buffer (sim_bridge.core.egl.GlInfo.depth_bits)
+        self.shapes_client: int | None = None  # where render_near reads the visual shapes (view_bounds.scene_boxes)
         self._projection = projection_matrix(intrinsics, near, far, _TINY_PIXEL_SHIFT)
 
     def render(
@@ -240,7 +241,7 @@ class PybulletCamera:
         """The near plane OpenGL renders with: a margin in front of the nearest bounding box in view."""
         from sim_bridge.core.view_bounds import nearest_depth, scene_boxes
 
-        lo, hi = scene_boxes(client, soft)
+        lo, hi = scene_boxes(client, soft, self.shapes_client)
         nearest = nearest_depth(
             lo - NEAR_MARGIN_M, hi + NEAR_MARGIN_M, T_world_optical, self.intrinsics, self.near, self.far
         )

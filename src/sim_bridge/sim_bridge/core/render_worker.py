@@ -49,7 +49,13 @@ class CameraSpec:
 
 
 class _Mirror:
-    """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it."""
+    """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it.
+
+    For OpenGL a second, plain client holds the same world (same body ids) for its visual shape data only: the
+    EGL plugin's answer to ``getVisualShapeData`` is garbage for some links, and the near plane is bounded by those
+    shapes (:meth:`~sim_bridge.core.camera.PybulletCamera.render_near`); without them it would fall back to the
+    camera's 5 cm and render two depth ranges instead of one.
+    """
 
     def __init__(self, spec, renderer: str, log_path: str | None, render_mesh_budget: int = 0):
         import pybullet as p
@@ -62,11 +68,23 @@ class _Mirror:
         else:
             self.client = p.connect(p.DIRECT)
         self._log_path = log_path
+        self.shapes: SimWorld | None = None
         try:
             self.world = SimWorld(spec, client=self.client, render_mesh_budget=render_mesh_budget)
+            if self.info is not None:
+                self.shapes = SimWorld(spec, render_mesh_budget=render_mesh_budget)
         except Exception:
             self.close()
             raise
+
+    @property
+    def shapes_client(self) -> int | None:
+        return None if self.shapes is None else self.shapes.client
+
+    def replay(self, ops) -> None:
+        self.world.replay(ops)
+        if self.shapes is not None:
+            self.shapes.replay(ops)
 
     def soft_colours(self) -> dict[int, tuple]:
         """Soft body → its colour (OpenGL draws soft bodies without it; the camera paints them)."""
@@ -83,6 +101,9 @@ class _Mirror:
 
         from sim_bridge.core.egl import redirect_stdio
 
+        if self.shapes is not None:
+            self.shapes.close()
+            self.shapes = None
         if p.isConnected(self.client):
             with redirect_stdio(self._log_path if self.info else None):  # the plugin's goodbye
                 p.disconnect(self.client)
@@ -108,6 +129,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
             segmentation=camera.segmentation,
             depth_bits=mirror.info.depth_bits if mirror.info else 16,
         )
+        camera_.shapes_client = mirror.shapes_client
         with redirect_stdio(log_path if mirror.info else None):  # first frame: shaders, driver chatter
             camera_.render(mirror.client, camera.T_world_optical, mirror.soft_colours())
     except Exception as exc:  # noqa: BLE001 - sent to the owner, who reports it
@@ -126,11 +148,12 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
             if kind == "reset":
                 mirror.close()
                 mirror = _Mirror(request[1], renderer, log_path, camera.render_mesh_budget)
+                camera_.shapes_client = mirror.shapes_client
                 conn.send(("ok", None))
             elif kind == "render":
                 _, snapshot, ops, T_world_optical, segmentation = request
                 if ops:
-                    mirror.world.replay(ops)
+                    mirror.replay(ops)
                 mirror.world.apply_snapshot(snapshot)
                 frame = camera_.render(mirror.client, T_world_optical, mirror.soft_colours(), segmentation)
                 conn.send(("frame", frame))

@@ -67,14 +67,18 @@ def nearest_depth(
     return float(min(depth.min(), far))
 
 
-def scene_boxes(client: int, soft: Iterable[int] = ()) -> tuple[np.ndarray, np.ndarray]:
+def scene_boxes(
+    client: int, soft: Iterable[int] = (), shapes_client: int | None = None
+) -> tuple[np.ndarray, np.ndarray]:
     """World-frame boxes (lo, hi) that hold everything a pybullet client draws.
 
     Per link: the collision shapes' box, and the box of its visual shapes (primitive sizes; meshes
     measured from their files, :func:`mesh_bounds`) placed at the link.  A visual frame in pybullet
     hangs off the link frame or off the inertial frame depending on how the body was made, so the
     shapes are placed at both and the box holds the two.  A plane or an unreadable mesh gives an
-    unbounded box.  ``soft``: soft bodies, whose collision box holds their deformed mesh.
+    unbounded box.  ``soft``: soft bodies, whose collision box holds their deformed mesh.  ``shapes_client``: a
+    client with the same bodies whose ``getVisualShapeData`` to read instead (pybullet's EGL plugin answers it
+    with garbage for some links, e.g. most of MOVO's meshes, which would leave their boxes unbounded).
     """
     import pybullet as p
 
@@ -89,7 +93,7 @@ def scene_boxes(client: int, soft: Iterable[int] = ()) -> tuple[np.ndarray, np.n
             hi.append(b)
         if body in soft:
             continue
-        visuals = _link_visuals(client, body)
+        visuals = _link_visuals(client if shapes_client is None else shapes_client, body)
         if not visuals:
             continue
         links = [link for link in visuals if link >= 0]
