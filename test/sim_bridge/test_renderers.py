@@ -300,20 +300,22 @@ def test_render_urdf_decimates_visual_meshes_only(tmp_path):
     assert [f.stat().st_mtime_ns for f in sorted((tmp_path / "render_meshes").iterdir())] == stamps
 
 
-@pytest.mark.parametrize("robot", ["flexiv_leap", "movo"])
-def test_decimated_visual_meshes_keep_depth_and_physics(robot, gl_client):
-    """The camera's decimated robot (render_mesh_budget, default) against the full meshes on the kitchen view.
+@pytest.mark.parametrize(
+    ("robot", "scene"), [("flexiv_leap", "kitchen"), ("movo", "kitchen"), ("flexiv_leap", "tabletop")]
+)
+def test_decimated_visual_meshes_keep_depth_and_physics(robot, scene, gl_client):
+    """The camera's decimated meshes (render_mesh_budget, default) against the full meshes on the scene's view.
 
-    Tolerance, by body: scene objects exactly as between the renderers (their shapes are primitives and small
-    procedural meshes, under the budget): depth within 1 mm off silhouettes; the robot, whose fine mesh detail
-    decimation smooths, within 2 mm on >= 99 % of its pixels and 5 mm on >= 99.5 % (measured at the default
-    budget: 99.7 % within 1 mm, 99.9 % within 5 mm); ids differ only at silhouettes.
+    Tolerance, by body: scene objects exactly as between the renderers (mostly primitives and procedural meshes
+    under the budget; tabletop's teddy, 2.4 k triangles, is decimated): depth within 1 mm off silhouettes; the
+    robot, whose fine mesh detail decimation smooths, within 2 mm on >= 99 % of its pixels and 5 mm on >= 99.5 %
+    (measured at the default budget: >= 99.7 % within 1 mm, >= 99.9 % within 5 mm); ids differ only at silhouettes.
     """
     from sim_bridge.core.render_meshes import DEFAULT_BUDGET
     from sim_bridge.core.scene import decode_segmentation
 
     gl, info = gl_client
-    spec = WorldSpec(robot=robot, scene="kitchen")
+    spec = WorldSpec(robot=robot, scene=scene)
     frames, boxes, files = [], [], []
     for budget in (0, DEFAULT_BUDGET):
         world = SimWorld(spec, client=gl, render_mesh_budget=budget)  # rebuilds the client's world
