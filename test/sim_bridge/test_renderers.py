@@ -215,3 +215,158 @@ def test_without_egl_the_render_worker_falls_back_to_tiny(monkeypatch):
         world.close()
     with pytest.raises(RuntimeError, match="renderer opengl"):
         render_worker("opengl")
+
+
+def test_segmentation_is_rendered_only_for_the_frames_that_ask(gl_client):
+    """A frame without segmentation keeps its colour and depth; with it, the ids are those of a full render."""
+    gl, info = gl_client
+    world, T, worker = render_worker("opengl")
+    mirror = SimWorld(WorldSpec(robot="flexiv_leap", scene="tabletop"), client=gl)
+    try:
+        world.step(50)  # the objects settle a little: the snapshot, not the spec, decides the frame
+        snap = world.snapshot()
+        full = worker.render(snap, [], T, segmentation=True)
+        bare = worker.render(snap, [], T, segmentation=False)
+        assert bare.segmentation is None and full.segmentation is not None
+        assert np.array_equal(bare.rgb, full.rgb)
+        assert np.array_equal(bare.depth_m, full.depth_m, equal_nan=True)
+        mirror.apply_snapshot(snap)
+        camera = PybulletCamera(worker.camera.intrinsics, worker.camera.near_m, worker.camera.far_m, "opengl",
+                                depth_bits=info.depth_bits)
+        reference = camera.render(gl, T)
+        assert np.array_equal(full.segmentation, reference.segmentation)
+        assert len(np.unique(full.segmentation)) > 3  # the robot, the table, objects: not a blank view
+    finally:
+        worker.close()
+        world.close()
+
+
+def test_the_cell_asks_for_segmentation_only_while_it_is_wanted(egl_works):
+    import threading
+    import time
+
+    from sim_bridge.core.cell import CameraSettings, SimCell
+
+    cell = SimCell(WorldSpec(robot="flexiv_leap", scene="tabletop"), CameraSettings(160, 120))
+    wanted, frames = threading.Event(), []
+    errors = []
+    cell.start(real_time_factor=1.0, clock_period_s=0.1, on_clock=lambda t: None, camera_period_s=0.05,
+               on_frame=lambda frame, t: frames.append(frame), on_camera_error=errors.append,
+               segmentation_wanted=wanted.is_set)
+
+    def wait_frames(n, timeout=60.0):
+        start, t0 = len(frames), time.monotonic()
+        while len(frames) < start + n and time.monotonic() - t0 < timeout:
+            time.sleep(0.02)
+        assert len(frames) >= start + n, f"only {len(frames) - start} frames in {timeout} s ({errors})"
+        return frames[start:]
+
+    try:
+        assert all(f.segmentation is None and np.isfinite(f.depth_m).mean() > 0.3 for f in wait_frames(3))
+        wanted.set()
+        later = wait_frames(4)[2:]  # the pipeline holds one frame asked for before
+        assert all(f.segmentation is not None for f in later)
+        table = cell.segmentation_table()
+        assert all(i in table or i < 0 for f in later for i in np.unique(f.segmentation))
+        wanted.clear()
+        assert all(f.segmentation is None for f in wait_frames(4)[2:])
+    finally:
+        cell.stop()
+        cell.close()
+    with pytest.raises(ValueError, match="segmentation must be one of"):
+        CameraSettings(segmentation="sometimes")
+
+
+def test_render_urdf_decimates_visual_meshes_only(tmp_path):
+    import xml.etree.ElementTree as ET
+
+    from contact_description import load_robot
+    from sim_bridge.core.render_meshes import render_urdf, triangle_count
+
+    source = load_robot("flexiv_leap").urdf_path
+    assert render_urdf(source, 0, tmp_path) == source
+    out = render_urdf(source, 1500, tmp_path)
+    full, light = ET.parse(source).getroot(), ET.parse(out).getroot()
+    assert [e.get("name") for e in full.iter("link")] == [e.get("name") for e in light.iter("link")]
+    assert [ET.tostring(e) for e in full.iter("joint")] == [ET.tostring(e) for e in light.iter("joint")]
+    assert [ET.tostring(e) for e in full.iter("collision")] == [ET.tostring(e) for e in light.iter("collision")]
+    before = [triangle_count(m.get("filename")) for v in full.iter("visual") for m in v.iter("mesh")]
+    after = [triangle_count(m.get("filename")) for v in light.iter("visual") for m in v.iter("mesh")]
+    assert max(after) <= 1500 and sum(after) < 0.3 * sum(before)
+    assert all(a == b for a, b in zip(after, before, strict=True) if b <= 1500)  # small meshes stay whole
+    cached = sorted((tmp_path / "render_meshes").iterdir())
+    stamps = [f.stat().st_mtime_ns for f in cached]
+    assert render_urdf(source, 1500, tmp_path) == out  # the second time from the cache, nothing rewritten
+    assert [f.stat().st_mtime_ns for f in sorted((tmp_path / "render_meshes").iterdir())] == stamps
+
+
+@pytest.mark.parametrize(
+    ("robot", "scene"), [("flexiv_leap", "kitchen"), ("movo", "kitchen"), ("flexiv_leap", "tabletop")]
+)
+def test_decimated_visual_meshes_keep_depth_and_physics(robot, scene, gl_client):
+    """The camera's decimated meshes (render_mesh_budget, default) against the full meshes on the scene's view.
+
+    Tolerance, by body: scene objects exactly as between the renderers (mostly primitives and procedural meshes
+    under the budget; tabletop's teddy, 2.4 k triangles, is decimated): depth within 1 mm off silhouettes; the
+    robot, whose fine mesh detail decimation smooths, within 2 mm on >= 99 % of its pixels and 5 mm on >= 99.5 %
+    (measured at the default budget: >= 99.7 % within 1 mm, >= 99.9 % within 5 mm); ids differ only at silhouettes.
+    """
+    from sim_bridge.core.render_meshes import DEFAULT_BUDGET
+    from sim_bridge.core.scene import decode_segmentation
+
+    gl, info = gl_client
+    spec = WorldSpec(robot=robot, scene=scene)
+    frames, boxes, files = [], [], []
+    for budget in (0, DEFAULT_BUDGET):
+        world = SimWorld(spec, client=gl, render_mesh_budget=budget)  # rebuilds the client's world
+        view = world.scene.config.view
+        intr = Intrinsics.from_fov(640, 480, math.radians(view.fov_deg))
+        T = look_at(view.eye, view.target, view.up)
+        frames.append(PybulletCamera(intr, 0.05, 6.0, "opengl", depth_bits=info.depth_bits).render(gl, T))
+        bodies = [p.getBodyUniqueId(i, physicsClientId=gl) for i in range(p.getNumBodies(physicsClientId=gl))]
+        boxes.append([p.getAABB(b, ln, physicsClientId=gl) for b in bodies
+                      for ln in range(-1, p.getNumJoints(b, physicsClientId=gl))])
+        robot_id = world.robot_id
+        files.append({v[4].decode() for v in p.getVisualShapeData(robot_id, physicsClientId=gl) if v[2] == p.GEOM_MESH})
+    assert np.allclose(boxes[0], boxes[1], atol=0.0), "collision shapes changed"
+    assert not any("render_meshes" in f for f in files[0]) and any("render_meshes" in f for f in files[1])
+    full, light = frames
+    body, _ = decode_segmentation(full.segmentation)
+    edge = boundary(full.depth_m, full.segmentation) | boundary(light.depth_m, light.segmentation)
+    both = np.isfinite(full.depth_m) & np.isfinite(light.depth_m)
+    err = np.abs(full.depth_m - light.depth_m)
+    on_robot, on_objects = both & (body == robot_id), both & (body != robot_id)
+    assert on_robot.sum() > 5000, "the robot is in view"
+    assert np.mean(err[on_robot] <= 2e-3) >= 0.99 and np.mean(err[on_robot] <= 5e-3) >= 0.995
+    off = on_objects & (err > 1e-3)
+    assert off.sum() <= 1e-4 * on_objects.sum() and not np.any(off & ~edge)
+    differ = (full.segmentation != light.segmentation) & ~edge
+    assert differ.sum() <= 1e-3 * differ.size
+
+
+def test_the_near_plane_is_bounded_by_the_true_visual_shapes(gl_client):
+    """MOVO in the kitchen: the EGL client's visual shape data is unusable for most of its meshes; read from a plain
+    client with the same world, the near plane is the plain client's own, and one depth range covers the view."""
+    from sim_bridge.core.view_bounds import _shape_bounds
+
+    gl, info = gl_client
+    spec = WorldSpec(robot="movo", scene="kitchen")
+    SimWorld(spec, client=gl)  # built into the EGL client (which the fixture closes)
+    plain = SimWorld(spec)
+    try:
+        view = plain.scene.config.view
+        intr = Intrinsics.from_fov(640, 480, math.radians(view.fov_deg))
+        T = look_at(view.eye, view.target, view.up)
+        shapes = p.getVisualShapeData(plain.robot_id, physicsClientId=plain.client)
+        assert all(np.all(np.isfinite(_shape_bounds(s[2], s[3], s[4]))) for s in shapes)
+        camera = PybulletCamera(intr, 0.05, 6.0, "opengl", depth_bits=info.depth_bits)
+        camera.shapes_client = plain.client
+        near = camera.render_near(gl, T)
+        assert near == pytest.approx(PybulletCamera(intr, 0.05, 6.0, "opengl").render_near(plain.client, T))
+        assert len(depth_passes(near, 6.0, info.depth_bits)) == 2  # [near, far]: one pass
+        frame = camera.render(gl, T)
+        reference = PybulletCamera(intr, 0.05, 6.0, "tiny").render(plain.client, T)
+        both = np.isfinite(frame.depth_m) & np.isfinite(reference.depth_m)
+        assert np.mean(np.abs(frame.depth_m - reference.depth_m)[both] <= 1e-3) > 0.999
+    finally:
+        plain.close()

@@ -97,11 +97,14 @@ def projection_matrix(
 
 
 def linearize_depth(buffer: np.ndarray, near: float, far: float) -> np.ndarray:
-    """OpenGL depth-buffer values in [0, 1] → metric depth along the optical axis; far plane → NaN."""
-    d = np.asarray(buffer, dtype=np.float64)
-    z = far * near / (far - (far - near) * d)
-    z[d >= 1.0 - 1e-7] = np.nan
-    return z.astype(np.float32)
+    """OpenGL depth-buffer values in [0, 1] → metric depth along the optical axis (float32); far plane → NaN.
+
+    In float32 (the buffer's own precision), written as ``f n / (f (1 - d) + n d)``: ``1 - d`` is exact for the
+    values near 1 that far surfaces have, so the result keeps float32's relative precision (~1e-7)."""
+    d = np.asarray(buffer, dtype=np.float32)
+    z = np.float32(far * near) / (np.float32(far) * (np.float32(1.0) - d) + np.float32(near) * d)
+    z[d >= np.float32(1.0 - 1e-7)] = np.nan
+    return z
 
 
 def depth_passes(near: float, far: float, depth_bits: int = 16, max_step_m: float = MAX_DEPTH_STEP_M) -> list[float]:
@@ -174,16 +177,24 @@ class PybulletCamera:
         self.renderer = renderer
         self.segmentation = segmentation
         self.depth_bits = depth_bits  # of OpenGL's depth buffer (sim_bridge.core.egl.GlInfo.depth_bits)
+        self.shapes_client: int | None = None  # where render_near reads the visual shapes (view_bounds.scene_boxes)
         self._projection = projection_matrix(intrinsics, near, far, _TINY_PIXEL_SHIFT)
 
     def render(
-        self, client: int, T_world_optical: np.ndarray, soft_colours: Mapping[int, Sequence[float]] | None = None
+        self,
+        client: int,
+        T_world_optical: np.ndarray,
+        soft_colours: Mapping[int, Sequence[float]] | None = None,
+        segmentation: bool | None = None,
     ) -> RgbdFrame:
         """One frame.  ``soft_colours``: body id → RGB(A) in [0, 1] of the soft bodies, which pybullet's
-        OpenGL renderer draws without their colour (white or black); OpenGL paints them (:func:`shade`)."""
+        OpenGL renderer draws without their colour (white or black); OpenGL paints them (:func:`shade`).
+        ``segmentation``: whether this frame gets the segmentation ids (None: the camera's setting); without
+        them OpenGL renders one pass less (unless it needs the ids to paint soft bodies)."""
+        wanted = self.segmentation if segmentation is None else bool(segmentation)
         if self.renderer == "tiny":
-            return self._render(client, T_world_optical, self.near, self.far, self.segmentation)
-        segmentation = self.segmentation or bool(soft_colours)
+            return self._render(client, T_world_optical, self.near, self.far, wanted)
+        segmentation = wanted or bool(soft_colours)
         planes = depth_passes(self.render_near(client, T_world_optical, soft_colours or ()), self.far, self.depth_bits)
         passes = [self._render(client, T_world_optical, n, f, segmentation) for n, f in pairwise(planes)]
         frame = passes[-1]
@@ -197,7 +208,7 @@ class PybulletCamera:
             mask = (frame.segmentation & 0xFFFFFF) == body
             if mask.any():
                 frame.rgb[mask] = shade(frame.depth_m, mask, self.intrinsics, T_world_optical, colour)
-        if not self.segmentation:
+        if not wanted:
             frame.segmentation = None
         return frame
 
@@ -230,7 +241,7 @@ class PybulletCamera:
         """The near plane OpenGL renders with: a margin in front of the nearest bounding box in view."""
         from sim_bridge.core.view_bounds import nearest_depth, scene_boxes
 
-        lo, hi = scene_boxes(client, soft)
+        lo, hi = scene_boxes(client, soft, self.shapes_client)
         nearest = nearest_depth(
             lo - NEAR_MARGIN_M, hi + NEAR_MARGIN_M, T_world_optical, self.intrinsics, self.near, self.far
         )
@@ -250,5 +261,9 @@ def noisy_depth(depth_m: np.ndarray, rng: np.random.Generator, sigma_m: float, d
 
 def depth_to_millimetres(depth_m: np.ndarray) -> np.ndarray:
     """Metric depth → 16UC1 millimetres as a RealSense publishes it (0 = no return)."""
-    mm = np.nan_to_num(np.asarray(depth_m, dtype=np.float64) * 1000.0, nan=0.0, posinf=0.0, neginf=0.0)
-    return np.clip(np.rint(mm), 0, 65535).astype(np.uint16)
+    depth = np.asarray(depth_m)
+    if depth.dtype not in (np.float32, np.float64):
+        depth = depth.astype(np.float64)
+    mm = np.rint(depth * depth.dtype.type(1000.0))  # in the image's own precision: no float64 copy of a float32 one
+    np.nan_to_num(mm, copy=False, nan=0.0, posinf=0.0, neginf=0.0)
+    return np.clip(mm, 0, 65535, out=mm).astype(np.uint16)

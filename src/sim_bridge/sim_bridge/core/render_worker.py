@@ -44,13 +44,20 @@ class CameraSpec:
     T_world_optical: np.ndarray
     near_m: float = 0.05
     far_m: float = 6.0
-    segmentation: bool = True
+    segmentation: bool = True  # frames get the segmentation ids unless a request says otherwise
+    render_mesh_budget: int = 0  # visual triangles per mesh in the mirror (sim_bridge.core.render_meshes); 0 = all
 
 
 class _Mirror:
-    """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it."""
+    """The worker's world: a client (with the EGL plugin for OpenGL) and the world built in it.
 
-    def __init__(self, spec, renderer: str, log_path: str | None):
+    For OpenGL a second, plain client holds the same world (same body ids) for its visual shape data only: the
+    EGL plugin's answer to ``getVisualShapeData`` is garbage for some links, and the near plane is bounded by those
+    shapes (:meth:`~sim_bridge.core.camera.PybulletCamera.render_near`); without them it would fall back to the
+    camera's 5 cm and render two depth ranges instead of one.
+    """
+
+    def __init__(self, spec, renderer: str, log_path: str | None, render_mesh_budget: int = 0):
         import pybullet as p
 
         from sim_bridge.core import egl
@@ -61,11 +68,23 @@ class _Mirror:
         else:
             self.client = p.connect(p.DIRECT)
         self._log_path = log_path
+        self.shapes: SimWorld | None = None
         try:
-            self.world = SimWorld(spec, client=self.client)
+            self.world = SimWorld(spec, client=self.client, render_mesh_budget=render_mesh_budget)
+            if self.info is not None:
+                self.shapes = SimWorld(spec, render_mesh_budget=render_mesh_budget)
         except Exception:
             self.close()
             raise
+
+    @property
+    def shapes_client(self) -> int | None:
+        return None if self.shapes is None else self.shapes.client
+
+    def replay(self, ops) -> None:
+        self.world.replay(ops)
+        if self.shapes is not None:
+            self.shapes.replay(ops)
 
     def soft_colours(self) -> dict[int, tuple]:
         """Soft body → its colour (OpenGL draws soft bodies without it; the camera paints them)."""
@@ -82,6 +101,9 @@ class _Mirror:
 
         from sim_bridge.core.egl import redirect_stdio
 
+        if self.shapes is not None:
+            self.shapes.close()
+            self.shapes = None
         if p.isConnected(self.client):
             with redirect_stdio(self._log_path if self.info else None):  # the plugin's goodbye
                 p.disconnect(self.client)
@@ -97,7 +119,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
         pass
     _keep_freed_memory()
     try:
-        mirror = _Mirror(spec, renderer, log_path)
+        mirror = _Mirror(spec, renderer, log_path, camera.render_mesh_budget)
         conn.send(("renderer", mirror.info.describe() if mirror.info else "TinyRenderer"))
         camera_ = PybulletCamera(
             camera.intrinsics,
@@ -107,6 +129,7 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
             segmentation=camera.segmentation,
             depth_bits=mirror.info.depth_bits if mirror.info else 16,
         )
+        camera_.shapes_client = mirror.shapes_client
         with redirect_stdio(log_path if mirror.info else None):  # first frame: shaders, driver chatter
             camera_.render(mirror.client, camera.T_world_optical, mirror.soft_colours())
     except Exception as exc:  # noqa: BLE001 - sent to the owner, who reports it
@@ -124,14 +147,16 @@ def _serve(conn, spec, camera: CameraSpec, renderer: str, log_path: str | None) 
         try:
             if kind == "reset":
                 mirror.close()
-                mirror = _Mirror(request[1], renderer, log_path)
+                mirror = _Mirror(request[1], renderer, log_path, camera.render_mesh_budget)
+                camera_.shapes_client = mirror.shapes_client
                 conn.send(("ok", None))
             elif kind == "render":
-                _, snapshot, ops, T_world_optical = request
+                _, snapshot, ops, T_world_optical, segmentation = request
                 if ops:
-                    mirror.world.replay(ops)
+                    mirror.replay(ops)
                 mirror.world.apply_snapshot(snapshot)
-                conn.send(("frame", camera_.render(mirror.client, T_world_optical, mirror.soft_colours())))
+                frame = camera_.render(mirror.client, T_world_optical, mirror.soft_colours(), segmentation)
+                conn.send(("frame", frame))
         except Exception:  # noqa: BLE001 - the owner logs it and carries on
             conn.send(("error", traceback.format_exc(limit=3)))
     mirror.close()
@@ -226,19 +251,24 @@ class RenderWorker:
         said = f": {lines[-1]}" if lines else ""
         return f"render worker exited (status {self._proc.exitcode}){said}"
 
-    def render(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0) -> RgbdFrame:
-        """The frame of ``snapshot`` (after the ``ops`` since the last request), waiting for it."""
+    def render(
+        self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0, segmentation: bool | None = None
+    ) -> RgbdFrame:
+        """The frame of ``snapshot`` (after the ``ops`` since the last request), waiting for it.
+        ``segmentation``: whether it gets the segmentation ids (None: ``CameraSpec.segmentation``)."""
         with self._lock:
             self._drain(timeout_s)
-            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical), segmentation))
             return self._reply(timeout_s, "frame")
 
-    def exchange(self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0):
+    def exchange(
+        self, snapshot, ops, T_world_optical: np.ndarray, timeout_s: float = 30.0, segmentation: bool | None = None
+    ):
         """Pipelined :meth:`render`: queue ``snapshot``'s frame and return the one queued before it, as
         (its snapshot's ``time_s``, frame); None on the first call.  The worker renders the next frame
         while the caller publishes this one."""
         with self._lock:
-            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical)))
+            self._conn.send(("render", snapshot, list(ops), np.asarray(T_world_optical), segmentation))
             self._queued.append(snapshot.time_s)
             if len(self._queued) < 2:
                 return None

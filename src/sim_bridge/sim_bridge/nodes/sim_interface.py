@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from contact_common.node import Endpoint, NodeInterface, Param
+from sim_bridge.core.render_meshes import DEFAULT_BUDGET
 
 INTERFACE = NodeInterface(
     package="sim_bridge",
@@ -18,6 +19,8 @@ INTERFACE = NodeInterface(
         Param("robot_base_rpy", [0.0], "robot base roll, pitch, yaw [rad]; one element = the robot's default"),
         Param("camera_enabled", True, "render and publish the RGB-D camera"),
         Param("renderer", "auto", "camera: auto (OpenGL via EGL, else tiny), opengl or tiny; reads back the one used"),
+        Param("render_mesh_budget", DEFAULT_BUDGET, "camera: triangles per visual mesh it renders (decimated copies; "
+              "collisions and physics keep the full meshes); 0 = the full meshes"),
         Param("camera_width", 640, "image width [px]"),
         Param("camera_height", 480, "image height [px]"),
         Param("camera_rate_hz", 10.0, "frame rate target [Hz]; rendering bounds it (bench/sim.py: 7-14 Hz at 640x480)"),
@@ -27,7 +30,8 @@ INTERFACE = NodeInterface(
         Param("depth_format", "16UC1", "16UC1 (millimetres, like a RealSense) or 32FC1 (metres)"),
         Param("depth_noise_std_m", 0.0, "Gaussian depth noise at 1 m [m], growing with depth squared"),
         Param("depth_dropout", 0.0, "fraction of depth pixels dropped (0 = no return)"),
-        Param("publish_segmentation", True, "publish camera/segmentation (ground truth, simulation only)"),
+        Param("publish_segmentation", "auto", "camera/segmentation (sim ground truth): always, never, or auto = "
+              "rendered and published while it has a subscriber (OpenGL renders a pass less without it)"),
         Param("clock_rate_hz", 100.0, "/clock publication rate [Hz of simulated time]"),
         Param("joint_state_rate_hz", 125.0, "joint_states rate [Hz] (nominal; >= 100 Hz delivered under load)"),
         Param("control_rate_hz", 100.0, "trajectory control loop rate [Hz]"),
