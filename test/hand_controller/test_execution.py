@@ -179,6 +179,22 @@ def test_approach_into_the_scene_is_in_collision(rizon):
     rizon.kin.set_scene(None)
 
 
+def test_pre_grasp_through_the_object_is_in_collision(rizon):
+    """The object's own cloud (object_points) blocks the pre-grasp line; the later phases, which touch the object,
+    are not checked against it."""
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    palm = pose_to_matrix(request.palm_pose)
+    pre = palm[:3, 3] - 0.10 * (palm[:3, :3] @ rizon.approach_direction(np.full(16, 0.3)))
+    blob = pre + np.random.default_rng(0).normal(scale=0.01, size=(200, 3))  # where the open hand waits
+    rizon.plan(request, start_state(rizon))  # without the object cloud the same request plans
+    with pytest.raises(ContactError) as err:
+        rizon.plan(request, start_state(rizon), object_points=blob)
+    assert err.value.code == error_code("IN_COLLISION") and "pre_grasp" in err.value.message
+    far = blob + np.array([0.0, 0.0, 2.0])
+    assert rizon.plan(request, start_state(rizon), object_points=far).phase_names == list(PHASES)
+    rizon.kin.set_scene(None)
+
+
 def test_time_parameterisation_respects_limits():
     waypoints = np.array([[0.0, 0.0], [0.4, -0.2], [1.0, 0.3], [1.0, 0.3], [0.5, 0.5]])
     vmax, amax = np.array([0.5, 0.8]), np.array([1.0, 2.0])

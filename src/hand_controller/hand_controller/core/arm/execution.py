@@ -16,7 +16,8 @@ Phases:
 
 1. ``pre_grasp`` — arm: joint-space straight line from the current configuration to the pre-grasp configuration
    (the palm ``approach_distance`` back along the approach direction), checked for collisions at every 0.05 rad
-   of joint motion (there is no arm motion planner; a blocked line is ``IN_COLLISION``); hand: to its open pose.
+   of joint motion against the scene and, when the caller gives it, the object's own cloud (there is no arm
+   motion planner; a blocked line is ``IN_COLLISION``); hand: to its open pose.
 2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: open.
 3. ``close`` — hand: to the refined joint positions, the torques (``joint_torques``, when given) as the efforts of
    the last point; arm: holds.
@@ -318,9 +319,13 @@ class GraspExecutionPlanner:
     # ---------------------------------------------------------------------------------------- plan
 
     def plan(self, request: GraspExecutionRequest, start_state: Mapping[str, float] | None = None,
-             scene_points: np.ndarray | None = None, seed: int = 0) -> ExecutionPlan:
+             scene_points: np.ndarray | None = None, seed: int = 0,
+             object_points: np.ndarray | None = None) -> ExecutionPlan:
         """The phases of the request from ``start_state`` (joint name → position; missing joints at the
-        description's default pose). Raises ContactError as the module docstring says."""
+        description's default pose). ``object_points``: the object's cloud at its start pose (base frame, m),
+        optional; when given, the pre-grasp line is checked against it too (the arm and the open hand must not
+        sweep through the object on the way to the pre-grasp pose). Raises ContactError as the module docstring
+        says."""
         kin, cfg = self.kin, self.config
         palm = pose_to_matrix(request.palm_pose)
         obj0 = pose_to_matrix(request.object_start_pose)
@@ -347,7 +352,14 @@ class GraspExecutionPlanner:
         pre_palm = self._offset(palm, -approach_d, direction)
         approach = self._cartesian("approach (counted from the grasp)", palm, pre_palm, q_grasp_open)[::-1]
         q_pre = approach[0]
-        self._check_joint_line("pre_grasp", q_start, q_pre)
+        if object_points is not None and len(object_points):
+            kin.set_scene(np.vstack([np.asarray(object_points, dtype=float).reshape(-1, 3),
+                                     np.zeros((0, 3)) if scene_points is None else
+                                     np.asarray(scene_points, dtype=float).reshape(-1, 3)]))
+            self._check_joint_line("pre_grasp", q_start, q_pre)
+            kin.set_scene(scene_points)
+        else:
+            self._check_joint_line("pre_grasp", q_start, q_pre)
         # Follow: the palm fixed relative to the object.
         rel = np.linalg.inv(obj0) @ palm
         follow = [grasp.q]  # the follow phase starts where the close phase ended; then one point per object pose
