@@ -164,7 +164,8 @@ def grasp_request_from_message(request: Any, defaults: Mapping[str, Any]) -> Gra
 
 def fill_grasp_response(response: Any, result: GraspResult) -> Any:
     """Core result → ``RefineGrasp`` response fields (success and the error fields are the caller's)."""
-    response.palm_pose = matrix_to_pose(result.palm_pose)
+    # The palm link, not the hand URDF's root frame: the robots' hand root link, what ExecuteGrasp.palm_pose wants.
+    response.palm_pose = matrix_to_pose(result.palm_link_pose)
     response.hand_joints.name = list(result.joint_names)
     response.hand_joints.position = [float(v) for v in result.joint_positions]
     response.fingertip_points = array_to_point_msgs(result.fingertip_points)

@@ -17,17 +17,18 @@ Phases:
 1. ``pre_grasp`` — arm: joint-space straight line from the current configuration to the pre-grasp configuration
    (the palm ``approach_distance`` back along the approach direction), checked for collisions at every 0.05 rad
    of joint motion against the scene and, when the caller gives it, the object's own cloud (there is no arm
-   motion planner; a blocked line is ``IN_COLLISION``); hand: to its open pose.
-2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: open.
-3. ``close`` — hand: to the refined joint positions, the torques (``joint_torques``, when given) as the efforts of
-   the last point; arm: holds.
+   motion planner; a blocked line is ``IN_COLLISION``); hand: to its pre-shape (``preshape_fraction`` of the way
+   from the open pose to the grasp; approach, release and retreat use it too).
+2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: pre-shape.
+3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object), the
+   torques (``joint_torques``, when given) as the efforts of the last point; arm: holds.
 4. ``follow`` — arm: IK of ``T_object(t) · T_object(start)⁻¹ · T_palm`` (the grasp held fixed relative to the
    object) at every object pose, each solve seeded by the previous solution (one seed: the arm stays on one
    branch), consecutive solutions at most ``max_joint_step_rad`` apart; hand: holds the grasp and its efforts. An
    empty object trajectory lifts the object by ``lift_height_m``.
-5. ``release`` — hand: back to open; arm: holds.
+5. ``release`` — hand: back to the pre-shape; arm: holds.
 6. ``retreat`` — arm: the palm on a straight line ``retreat_distance`` back along the approach direction; hand:
-   open.
+   pre-shape.
 
 Approach direction: from the palm origin to the centroid of the fingertips with the fingers at the refined
 joints (where the object is), in the palm frame; the end effector's z axis when the hand has no fingertips or
@@ -80,6 +81,14 @@ class ExecutionConfig:
     hand_acceleration: float = 10.0             # [rad/s^2] per finger joint
     grid_step_rad: float = 0.01                 # TOPP-RA grid: at most this joint change between grid points
     min_hold_s: float = 0.2                     # shortest phase
+    # Hand posture of pre-grasp, approach, release and retreat: open + preshape_fraction · (grasp − open). 0 is
+    # the open pose; the flat open LEAP hand, carried to a grasp pose, puts its straight fingers through the table
+    # and the object, so the approach keeps the fingers partly closed.
+    preshape_fraction: float = 0.0
+    # Close target beyond the refined joints along the closing direction (pre-shape → grasp), by at most this much
+    # per joint [rad]: refined fingertips only touch the surface, so position-controlled fingers commanded exactly
+    # there press with (almost) no force; commanded slightly inside the object they squeeze it.
+    squeeze_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -348,7 +357,9 @@ class GraspExecutionPlanner:
         grasp = kin.solve(palm, grasp_state, seed=seed)
         # Approach, solved backwards from the grasp (same IK branch), the hand open.
         q_grasp_open = grasp.q.copy()
-        q_grasp_open[self._hand_iq] = self.open_hand
+        preshape = self.preshape(hand_q)
+        close_q = self.squeezed(hand_q, preshape)
+        q_grasp_open[self._hand_iq] = preshape
         pre_palm = self._offset(palm, -approach_d, direction)
         approach = self._cartesian("approach (counted from the grasp)", palm, pre_palm, q_grasp_open)[::-1]
         q_pre = approach[0]
@@ -356,17 +367,17 @@ class GraspExecutionPlanner:
             kin.set_scene(np.vstack([np.asarray(object_points, dtype=float).reshape(-1, 3),
                                      np.zeros((0, 3)) if scene_points is None else
                                      np.asarray(scene_points, dtype=float).reshape(-1, 3)]))
-            self._check_joint_line("pre_grasp", q_start, q_pre)
+            self._check_joint_line("pre_grasp", q_start, q_pre, preshape)
             kin.set_scene(scene_points)
         else:
-            self._check_joint_line("pre_grasp", q_start, q_pre)
+            self._check_joint_line("pre_grasp", q_start, q_pre, preshape)
         # Follow: the palm fixed relative to the object.
         rel = np.linalg.inv(obj0) @ palm
         follow = [grasp.q]  # the follow phase starts where the close phase ended; then one point per object pose
         for i, obj in enumerate(objects):
             follow.append(self._step("follow", i, obj @ rel, follow[-1]))
         q_end = follow[-1].copy()
-        q_end[self._hand_iq] = self.open_hand
+        q_end[self._hand_iq] = preshape
         retreat = self._cartesian("retreat", kin.palm_pose(follow[-1]), self._offset(kin.palm_pose(follow[-1]),
                                                                                     -retreat_d, direction), q_end)
 
@@ -374,23 +385,40 @@ class GraspExecutionPlanner:
         hand = self._hand_trajectory
         phases = []
         a = arm([q_start, q_pre])
-        phases.append(Phase("pre_grasp", a, hand([hand_start, self.open_hand], min_s=a.duration_s)))
+        phases.append(Phase("pre_grasp", a, hand([hand_start, preshape], min_s=a.duration_s)))
         phases[-1] = self._sync(phases[-1])
         a = arm(approach)
-        phases.append(Phase("approach", a, hand([self.open_hand], min_s=a.duration_s)))
-        h = hand([self.open_hand, hand_q], final_effort=efforts)
+        phases.append(Phase("approach", a, hand([preshape], min_s=a.duration_s)))
+        h = hand([preshape, close_q], final_effort=efforts)
         phases.append(self._sync(Phase("close", arm([grasp.q], min_s=h.duration_s), h)))
         a = arm(follow, min_s=planned_s, waypoints=True)
         a = JointTrajectoryData(a.controller, a.joint_names, a.times, a.positions, a.velocities, None,
                                 a.waypoint_indices[1:])
-        phases.append(Phase("follow", a, hand([hand_q], min_s=a.duration_s, hold_effort=efforts)))
-        h = hand([hand_q, self.open_hand])
+        phases.append(Phase("follow", a, hand([close_q], min_s=a.duration_s, hold_effort=efforts)))
+        h = hand([close_q, preshape])
         phases.append(self._sync(Phase("release", arm([follow[-1]], min_s=h.duration_s), h)))
         a = arm(retreat)
-        phases.append(Phase("retreat", a, hand([self.open_hand], min_s=a.duration_s)))
+        phases.append(Phase("retreat", a, hand([preshape], min_s=a.duration_s)))
         notes = [f"grasp IK: {grasp.seeds_tried} seed(s), {grasp.position_error_m * 1e3:.3f} mm, "
                  f"{math.degrees(grasp.orientation_error_rad):.3f} deg"]
         return ExecutionPlan(kin.robot.name, kin.arm_group, self.hand_controller, phases, direction, notes)
+
+    def preshape(self, hand_q: np.ndarray) -> np.ndarray:
+        """The approach / release posture of a grasp (``ExecutionConfig.preshape_fraction``)."""
+        return self.open_hand + self.config.preshape_fraction * (np.asarray(hand_q, dtype=float) - self.open_hand)
+
+    def squeezed(self, hand_q: np.ndarray, preshape: np.ndarray) -> np.ndarray:
+        """The close target: ``hand_q`` moved on along pre-shape → grasp by ``squeeze_rad`` (largest joint change),
+        within the joint limits."""
+        hand_q = np.asarray(hand_q, dtype=float)
+        step = hand_q - preshape
+        span = float(np.abs(step).max())
+        if self.config.squeeze_rad <= 0.0 or span < 1e-9:
+            return hand_q.copy()
+        limits = self.kin.robot.limits
+        lo = np.array([limits[n].lower for n in self.kin.hand_joint_names])
+        hi = np.array([limits[n].upper for n in self.kin.hand_joint_names])
+        return np.clip(hand_q + self.config.squeeze_rad * step / span, lo, hi)
 
     @staticmethod
     def _offset(palm: np.ndarray, distance: float, direction_palm: np.ndarray) -> np.ndarray:
@@ -426,12 +454,12 @@ class GraspExecutionPlanner:
             path.append(self._step(phase, k, target, path[-1]))
         return path
 
-    def _check_joint_line(self, phase: str, qa: np.ndarray, qb: np.ndarray) -> None:
+    def _check_joint_line(self, phase: str, qa: np.ndarray, qb: np.ndarray, hand: np.ndarray) -> None:
         span = np.abs(self.kin.arm_positions(qb) - self.kin.arm_positions(qa)).max()
         n = max(1, math.ceil(span / self.config.collision_step_rad))
         for k in range(n + 1):
             q = qa + (qb - qa) * (k / n)
-            q[self._hand_iq] = self.open_hand
+            q[self._hand_iq] = hand
             hits = self.kin.collisions(q)
             if hits:
                 raise ContactError("IN_COLLISION", f"{phase}: the joint-space line to the pre-grasp configuration "

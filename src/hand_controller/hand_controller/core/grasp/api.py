@@ -85,6 +85,10 @@ class GraspResult:
     error_code: int = 0  # 0 on success, NO_FEASIBLE_GRASP (410) otherwise
     candidates_tried: int = 1
     total_iterations: int = 0  # over every candidate tried
+    # (4, 4) the hand's palm link (``palm_frame`` of config/hands, e.g. the LEAP's palm_lower) in the object frame:
+    # the hand root link of the robot models (config/robots drop the hand URDF's empty root frame), so this is
+    # the pose ExecuteGrasp's palm_pose wants; palm_pose @ (the palm link in the URDF root, a fixed transform)
+    palm_link_pose: np.ndarray = field(default_factory=lambda: np.eye(4))
 
     @property
     def palm_xyz_quat(self) -> np.ndarray:
@@ -277,7 +281,14 @@ def _result(req: GraspRequest, v: Validated, cand: Candidate, out: Outcome, elap
         joint_names=hand.joint_names, joint_positions=st.q[7:].copy(), fingertip_points=st.contacts.copy(),
         fingertip_forces=forces_n, fingers=cand.fingers, joint_torques=torques[6:], wrench_residual=st.residual,
         max_penetration=st.penetration, iterations=out.iterations, solve_time=elapsed,
-        tip_distances=st.distances.copy(), in_band=st.in_band, error_code=0 if ok else error_code("NO_FEASIBLE_GRASP"))
+        tip_distances=st.distances.copy(), in_band=st.in_band, error_code=0 if ok else error_code("NO_FEASIBLE_GRASP"),
+        palm_link_pose=hand.root_transform(st.q) @ palm_in_root(hand))
+
+
+def palm_in_root(hand: GraspHand) -> np.ndarray:
+    """(4, 4) the hand's palm link in its URDF root frame (fixed joints only lie between them)."""
+    h = hand.hand
+    return h.frame_placements(h.open_pose)[h.model.getFrameId(h.spec.palm_frame)]
 
 
 def _cross_cols(jw: np.ndarray, r: np.ndarray) -> np.ndarray:
