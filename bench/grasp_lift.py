@@ -21,47 +21,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 import sys
 
 import numpy as np
-from scipy.spatial.transform import Rotation
 
-from contact_common.errors import ContactError
-from hand_controller.core.arm.execution import (
-    ExecutionConfig,
-    GraspExecutionPlanner,
-    GraspExecutionRequest,
-    matrix_to_pose,
-)
+from hand_controller.core.arm.execution import ExecutionConfig, GraspExecutionPlanner
 from hand_controller.core.arm.ik import ArmKinematics
 from hand_controller.core.grasp.api import GraspRequest, refine_grasp
 from sim_bridge.core.world import SimWorld, WorldSpec
-
-TABLE_Z = 0.75  # the scene's table top [m, world]
-
-
-def box_cloud(size, n: int, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
-    """Area-weighted points + outward normals on a box centred at the origin (box frame, m)."""
-    size = np.asarray(size, dtype=float)
-    areas = np.array([size[1] * size[2], size[0] * size[2], size[0] * size[1]] * 2)
-    faces = rng.choice(6, n, p=areas / areas.sum())
-    pts = (rng.random((n, 3)) - 0.5) * size
-    nrm = np.zeros((n, 3))
-    for f in range(6):
-        sel = faces == f
-        ax, sign = f % 3, (1.0 if f < 3 else -1.0)
-        pts[sel, ax] = sign * size[ax] / 2
-        nrm[sel, ax] = sign
-    return pts, nrm
-
-
-def scene_file(path: str, size, mass: float, x: float) -> str:
-    with open(path, "w") as f:
-        f.write("scene: box_lift\ndescription: one box free on the table\ntable: {}\nobjects:\n"
-                f"  - {{name: box, type: box, params: {{size_m: [{size[0]}, {size[1]}, {size[2]}], "
-                f"mass_kg: {mass}}}, xy: [{x}, 0.0]}}\n")
-    return path
+from sim_bridge.testing import grasp_lift as gl
 
 
 def samples(traj, dt: float):
@@ -73,59 +41,34 @@ def samples(traj, dt: float):
 def trial(size, seed: int, args, planner: GraspExecutionPlanner, tmp: str) -> dict:
     rng = np.random.default_rng(seed)
     out: dict = {"size_m": list(size), "seed": seed}
-    spec = WorldSpec(robot="flexiv_leap", scene=scene_file(f"{tmp}/box_{seed}.yaml", size, args.mass, args.box_x),
-                     seed=seed, robot_xyz=(-0.62, 0.0, args.robot_z))
-    world = SimWorld(spec)
+    path = f"{tmp}/box_{seed}.yaml"
+    with open(path, "w") as f:
+        f.write(gl.scene_yaml(size, args.mass, args.box_x, args.spinning_friction))
+    world = SimWorld(WorldSpec(robot="flexiv_leap", scene=path, seed=seed, robot_xyz=(-0.62, 0.0, args.robot_z)))
     try:
-        T_wb = world.T_world_base
-        T_oc = np.eye(4)
-        T_oc[2, 3] = size[2] / 2  # the sim's box frame is at its bottom face; the cloud's at its centre
+        T_wb, T_oc = world.T_world_base, gl.centre_offset(size)
 
         def centre() -> np.ndarray:
             return np.linalg.inv(T_wb) @ world.scene.get_pose("box") @ T_oc
 
-        pts, nrm = box_cloud(size, 2048, rng)
-        hx, z = size[0] / 2, args.contact_height
-        wanted = np.array([[hx, 0.012, z], [hx, -0.012, z], [-hx, 0.0, z]])
-        contacts = np.array([pts[np.argmin(np.linalg.norm(pts - c, axis=1))] for c in wanted])
+        pts, nrm = gl.box_cloud(size, 2048, rng)
         weight = np.array([0.0, 0.0, args.mass * 9.81, 0.0, 0.0, 0.0])
-        res = refine_grasp(GraspRequest(points=pts, normals=nrm, hand="leap_hand", contact_points=contacts,
-                                        target_wrench=weight, friction=args.friction))
+        res = refine_grasp(GraspRequest(points=pts, normals=nrm, hand="leap_hand", target_wrench=weight,
+                                        contact_points=gl.contacts(pts, size, args.contact_height, args.fingers),
+                                        friction=args.friction))
         out.update(refine=res.status, residual=round(float(res.wrench_residual), 4))
         if not res.success:
             return out | {"success": False, "failed": "refine"}
-        xs, ys = np.meshgrid(np.arange(0.03, 1.2, 0.01), np.arange(-0.4, 0.4, 0.01))
-        table = np.c_[xs.ravel(), ys.ravel(), np.full(xs.size, TABLE_Z - args.robot_z)]
         c0 = centre()
-        table = table[np.abs(table[:, :2] - c0[:2, 3]).max(axis=1) > max(size[:2]) / 2 + 0.02]
         q0, _, _ = world.robot_state()
-        state = dict(zip(world.joint_names, q0, strict=True))
-        plan, reasons = None, []
-        for yaw in args.yaws:
-            R = np.eye(4)
-            R[:3, :3] = Rotation.from_euler("z", yaw, degrees=True).as_matrix()
-            T_bo = c0 @ R  # the cloud frame in the base frame
-            goal_poses = []
-            for k in range(1, 21):
-                T = T_bo.copy()
-                T[2, 3] += args.lift * min(k, 10) / 10
-                T[1, 3] += args.shift * max(0, k - 10) / 10
-                goal_poses.append(matrix_to_pose(T))
-            request = GraspExecutionRequest(
-                robot="flexiv_leap", arm="", palm_pose=matrix_to_pose(T_bo @ res.palm_link_pose),
-                hand_joints=dict(zip(res.joint_names, res.joint_positions, strict=True)),
-                joint_torques=np.zeros(0), object_start_pose=matrix_to_pose(T_bo),
-                object_trajectory=np.array(goal_poses), time_from_start=np.arange(1, 21) * 0.25)
-            try:
-                plan = planner.plan(request, state, table, object_points=(T_bo[:3, :3] @ pts.T).T + T_bo[:3, 3])
-                out["yaw_deg"] = float(yaw)
-                break
-            except ContactError as exc:
-                reasons.append(f"yaw {yaw:g}: {exc.message[:300]}")
+        yaw, request, plan, reasons = gl.choose_yaw(
+            planner, res.palm_link_pose, dict(zip(res.joint_names, res.joint_positions, strict=True)), c0, pts,
+            gl.table_cloud(args.robot_z, c0[:2, 3], size), dict(zip(world.joint_names, q0, strict=True)),
+            args.yaws, args.lift, args.shift)
         if plan is None:
             return out | {"success": False, "failed": "plan", "reasons": reasons}
-        dt = world.timestep_s
-        z0 = c0[2, 3]
+        out["yaw_deg"] = yaw
+        dt, z0 = world.timestep_s, c0[2, 3]
         for phase in plan.phases:
             arm = list(samples(phase.arm, dt))
             hand = list(samples(phase.hand, dt)) if phase.hand else []
@@ -138,14 +81,11 @@ def trial(size, seed: int, args, planner: GraspExecutionPlanner, tmp: str) -> di
                 world.step()
                 if phase.name == "follow" and i % 12 == 0:
                     rise.append(centre()[2, 3] - z0)
+            T = centre()
+            out.setdefault("phases", {})[phase.name] = {"rise_m": round(float(T[2, 3] - z0), 4),
+                                                        "tilt_deg": round(gl.tilt_deg(T), 1)}
             if phase.name == "follow":
-                T = centre()
-                goal = np.array(goal_poses[-1])
-                err = float(np.linalg.norm(T[:3, 3] - goal[:3]))
-                R_goal = Rotation.from_quat(goal[3:]).as_matrix()
-                # the box is symmetric about z by quarter turns: compare the tilt and the yaw modulo 90 deg
-                rel = Rotation.from_matrix(R_goal.T @ T[:3, :3])
-                angle = math.degrees(rel.magnitude())
+                err, angle = gl.pose_error(T, request.object_trajectory[-1])
                 out.update(max_rise_m=round(float(max(rise)), 4), end_error_m=round(err, 4),
                            end_angle_deg=round(angle, 2))
         lifted = out["max_rise_m"] >= 0.8 * args.lift
@@ -166,10 +106,12 @@ def main(argv=None) -> int:
     ap.add_argument("--robot-z", type=float, default=0.75, help="robot base height [m, world]; the table is 0.75")
     ap.add_argument("--contact-height", type=float, default=0.03, help="contacts above the box centre [m]")
     ap.add_argument("--friction", type=float, default=0.5, help="friction coefficient refine_grasp assumes")
+    ap.add_argument("--spinning-friction", type=float, default=0.0, help="the box's (scene physics) [m]")
+    ap.add_argument("--fingers", type=int, default=3, choices=(3, 4), help="contacts: 3 or 4 fingers")
     ap.add_argument("--lift", type=float, default=0.10)
     ap.add_argument("--shift", type=float, default=0.10)
-    ap.add_argument("--preshape", type=float, default=0.7, help="ExecutionConfig.preshape_fraction")
-    ap.add_argument("--squeeze", type=float, default=0.15, help="ExecutionConfig.squeeze_rad [rad]")
+    ap.add_argument("--preshape", type=float, default=gl.PRESHAPE_FRACTION, help="ExecutionConfig.preshape_fraction")
+    ap.add_argument("--squeeze", type=float, default=gl.SQUEEZE_RAD, help="ExecutionConfig.squeeze_rad [rad]")
     ap.add_argument("--yaws", nargs="+", type=float, default=[270, 0, 90, 45, 135, 315, 180, 225])
     args = ap.parse_args(argv)
     import tempfile
