@@ -34,7 +34,13 @@ from contact_common.conversions import (
     wrench_to_array,
 )
 from contact_common.errors import ContactError
-from hand_controller.core.arm.execution import ExecutionPlan, GraspExecutionRequest, JointTrajectoryData
+from hand_controller.core.arm.execution import (
+    GRASPING_PHASES,
+    ExecutionPlan,
+    GraspExecutionRequest,
+    JointTrajectoryData,
+    Phase,
+)
 from hand_controller.core.grasp.api import GraspRequest, GraspResult
 
 
@@ -80,6 +86,22 @@ def seconds_to_duration(t: float) -> Duration:
     if nanosec >= 1_000_000_000:
         sec, nanosec = sec + 1, nanosec - 1_000_000_000
     return Duration(sec=int(sec), nanosec=nanosec)
+
+
+def follow_joint_trajectory_goal(phase: Phase, traj: JointTrajectoryData, *, time_offset_s: float = 0.0,
+                                 with_efforts: bool = True) -> Any:
+    """The ``FollowJointTrajectory`` goal of one controller's trajectory in a phase (the trajectory as
+    :func:`joint_trajectory_message` makes it): the hand's goal in the
+    grasping phases (``GRASPING_PHASES``) erases the goal position and stopped-velocity tolerances (-1) of its
+    joints, since fingers pressing on the object stop short of their targets and keep trembling."""
+    from control_msgs.action import FollowJointTrajectory
+    from control_msgs.msg import JointTolerance
+
+    trajectory = joint_trajectory_message(traj, time_offset_s=time_offset_s, with_efforts=with_efforts)
+    goal = FollowJointTrajectory.Goal(trajectory=trajectory)
+    if phase.name in GRASPING_PHASES and phase.hand is not None and traj is phase.hand:
+        goal.goal_tolerance = [JointTolerance(name=n, position=-1.0, velocity=-1.0) for n in traj.joint_names]
+    return goal
 
 
 def joint_trajectory_message(traj: JointTrajectoryData | None, frame_id: str = "", *, time_offset_s: float = 0.0,

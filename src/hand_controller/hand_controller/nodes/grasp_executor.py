@@ -2,9 +2,8 @@
 hand trajectories of ``hand_controller.core.arm.execution``, run phase by phase on the drivers' actions.
 
 Start state: the latest ``joint_states``; collision scene: the latest ``scene_cloud`` (base frame, no object).
-A phase sends the arm and hand trajectories together (times shifted by ``start_delay_s``) and waits for both;
-``dry_run`` returns them unsent. The drivers are position-controlled: grasp torques go only with ``send_efforts``.
-"""
+A phase sends the arm and hand trajectories together (times shifted by ``start_delay_s``), waits for both;
+``dry_run`` returns them unsent. Position-controlled drivers: grasp torques go only with ``send_efforts``."""
 
 from __future__ import annotations
 
@@ -34,7 +33,7 @@ from hand_controller.core.arm.ik import ArmKinematics
 from hand_controller.messages import (
     execution_request_from_goal,
     fill_execution_result,
-    joint_trajectory_message,
+    follow_joint_trajectory_goal,
 )
 
 INTERFACE = NodeInterface(
@@ -50,6 +49,8 @@ INTERFACE = NodeInterface(
         Param("seed", 0, "seed of the IK's random restarts"),
         Param("start_delay_s", 0.05, "every phase's times are shifted by this much [s]"),
         Param("send_efforts", False, "send the grasp torques as efforts (the position-controlled drivers refuse)"),
+        Param("preshape_fraction", 0.0, "approach/release hand posture: open + fraction (grasp - open); 0 = open"),
+        Param("squeeze_rad", 0.0, "close target beyond the refined joints towards the object [rad]"),
     ),
     subscriptions=(
         Endpoint("joint_states", "sensor_msgs/JointState", "the drivers' joints: the start state"),
@@ -70,15 +71,14 @@ class GraspExecutorNode(Node):
         super().__init__(INTERFACE.node_name)
         declare_parameters(self, INTERFACE)
         self.p = read_parameters(self, INTERFACE)
-        self.config = ExecutionConfig(velocity_scale=float(self.p["velocity_scale"]),
-                                      arm_acceleration=float(self.p["arm_acceleration"]))
+        self.config = ExecutionConfig(**{k: float(self.p[k]) for k in ("velocity_scale", "arm_acceleration",
+                                                                       "preshape_fraction", "squeeze_rad")})
         self.planners: dict[str, GraspExecutionPlanner] = {}
         try:
             self.planner("")  # the robot loads (and fails) at start, not at the first goal
         except (KeyError, FileNotFoundError, ValueError, ContactError) as exc:
             raise NodeStartError(f"robot {self.p['robot']!r}: {exc}") from None
-        self.state: dict[str, float] = {}
-        self.scene = None
+        self.state, self.scene = {}, None
         robot, prefix = self.planners[""].kin.robot, str(self.p["drivers_namespace"]).rstrip("/")
         self.fjt_clients = {c: ActionClient(self, FollowJointTrajectory, f"{prefix}/{c}/follow_joint_trajectory"
                                         if prefix else f"{c}/follow_joint_trajectory")
@@ -132,9 +132,9 @@ class GraspExecutorNode(Node):
             client = self.fjt_clients[traj.controller]
             if not client.server_is_ready():
                 raise ContactError("EXECUTION_FAILED", f"{phase.name}: no driver serves {traj.controller}")
-            trajectory = joint_trajectory_message(traj, time_offset_s=float(self.p["start_delay_s"]),
-                                                  with_efforts=bool(self.p["send_efforts"]))
-            sent.append((traj.controller, client.send_goal_async(FollowJointTrajectory.Goal(trajectory=trajectory))))
+            goal = follow_joint_trajectory_goal(phase, traj, time_offset_s=float(self.p["start_delay_s"]),
+                                                with_efforts=bool(self.p["send_efforts"]))
+            sent.append((traj.controller, client.send_goal_async(goal)))
         for controller, future in sent:
             goal_handle = await future
             if not goal_handle.accepted:

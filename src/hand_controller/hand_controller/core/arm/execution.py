@@ -63,6 +63,9 @@ from hand_controller.core.arm.ik import ArmKinematics, IKSolution
 toppra.setup_logging("WARNING")
 
 PHASES = ("pre_grasp", "approach", "close", "follow", "release", "retreat")
+# Phases in which the fingers close on / hold the object: a finger pressing on it neither reaches its target nor
+# comes to rest exactly, so the drivers must not judge the hand's goal there by position or stopped velocity.
+GRASPING_PHASES = ("close", "follow")
 
 
 @dataclass(frozen=True)
