@@ -71,7 +71,7 @@ def baseline(p, margin: float, budget: float, seed: int) -> dict:
     import ompl.geometric as og
     import ompl.util as ou
 
-    from contact_planner.core.geometry import quaternion_to_matrix
+    from contact_geometry.rotations import quaternion_to_matrix
     from contact_planner.core.ompl_planner import pose_to_state
 
     t0 = time.perf_counter()
@@ -84,7 +84,7 @@ def baseline(p, margin: float, budget: float, seed: int) -> dict:
     def valid(state) -> bool:
         checks[0] += 1
         r = state.rotation()
-        rot = quaternion_to_matrix(np.array([r.x, r.y, r.z, r.w]))
+        rot = quaternion_to_matrix(np.array([r.x, r.y, r.z, r.w]), normalize=False)
         obj.setTransform(fcl.Transform(rot, np.array([state.getX(), state.getY(), state.getZ()])))
         return fcl.distance(obj, scene, request, fcl.DistanceResult()) >= margin
 
@@ -117,8 +117,9 @@ def representation_table(p, margin: float, n_poses: int = 400, seed: int = 0) ->
     import fcl
     from scipy.spatial import cKDTree
 
+    from contact_geometry.rotations import quaternion_to_matrix, random_quaternions
     from contact_planner.core.collision import FclCollisionChecker
-    from contact_planner.core.geometry import quaternion_to_matrix, random_rotations, transform_points
+    from contact_planner.core.geometry import transform_points
     from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
     from contact_planner.core.validation import validate
 
@@ -129,7 +130,7 @@ def representation_table(p, margin: float, n_poses: int = 400, seed: int = 0) ->
     build_grid = time.perf_counter() - t
     threshold = validator.threshold
     rng = np.random.default_rng(seed)
-    poses = np.c_[rng.uniform(p.bounds_lo, p.bounds_hi, (n_poses, 3)), random_rotations(rng, n_poses)]
+    poses = np.c_[rng.uniform(p.bounds_lo, p.bounds_hi, (n_poses, 3)), random_quaternions(rng, n_poses)]
     tree = cKDTree(p.scene_points)
     truth = np.array([tree.query(transform_points(q, p.object_points))[0].min() >= margin + threshold for q in poses])
     rows = []
@@ -157,7 +158,7 @@ def representation_table(p, margin: float, n_poses: int = 400, seed: int = 0) ->
     request = fcl.DistanceRequest()
 
     def raw(q):
-        obj_bvh.setTransform(fcl.Transform(quaternion_to_matrix(q[3:]), q[:3]))
+        obj_bvh.setTransform(fcl.Transform(quaternion_to_matrix(q[3:], normalize=False), q[:3]))
         return fcl.distance(obj_bvh, scene_bvh, request, fcl.DistanceResult()) >= margin + threshold
 
     row("raw point BVHs, fcl.distance (baseline)", build_raw, raw)

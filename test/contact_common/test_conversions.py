@@ -36,20 +36,19 @@ from contact_common.conversions import (
     image_to_array,
     intrinsics_to_camera_info,
     matrix_to_pose,
-    matrix_to_quaternion,
     matrix_to_transform,
     ns_to_stamp,
     pack_rgb,
     points_to_cloud,
     pose_array_to_array,
     pose_to_matrix,
-    quaternion_to_matrix,
     stamp_to_ns,
     stamp_to_sec,
     to_stamp,
     transform_to_matrix,
     unpack_rgb,
 )
+from contact_geometry.rotations import quaternion_to_matrix
 
 PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -654,56 +653,11 @@ def test_intrinsics_errors() -> None:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def hamilton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (x, y, z, w) quaternions, written out independently of the module."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    conj = np.array([-q[0], -q[1], -q[2], q[3]])
-    return hamilton(hamilton(q, np.array([*v, 0.0])), conj)[:3]
-
-
 translations = st.lists(st.floats(-100, 100), min_size=3, max_size=3).map(np.array)
 
 
 def same_rotation(q1: np.ndarray, q2: np.ndarray, tol: float = 1e-9) -> bool:
     return bool(np.allclose(q1, q2, atol=tol) or np.allclose(q1, -q2, atol=tol))
-
-
-@PROPERTY
-@given(q=unit_quaternions, v=translations)
-def test_quaternion_matrix_round_trip(q: np.ndarray, v: np.ndarray) -> None:
-    r = quaternion_to_matrix(q)
-    assert np.allclose(r @ r.T, np.eye(3), atol=1e-12) and np.linalg.det(r) == pytest.approx(1.0)
-    assert np.allclose(r @ v, rotate(q, v), atol=1e-9)  # Hamilton convention, x, y, z, w order
-    back = matrix_to_quaternion(r)
-    assert back[3] >= 0.0 and np.linalg.norm(back) == pytest.approx(1.0)
-    assert same_rotation(back, q)
-    assert np.allclose(matrix_to_quaternion(np.block([[r, v[:, None]], [np.zeros((1, 3)), np.ones((1, 1))]])), back)
-
-
-@FEW
-@given(qs=st.lists(unit_quaternions, min_size=0, max_size=6))
-def test_quaternion_conversions_batch(qs: list[np.ndarray]) -> None:
-    q = np.array(qs).reshape(-1, 4)
-    r = quaternion_to_matrix(q)
-    assert r.shape == (len(qs), 3, 3)
-    for i, qi in enumerate(qs):
-        assert np.array_equal(r[i], quaternion_to_matrix(qi))
-    back = matrix_to_quaternion(r)
-    assert back.shape == (len(qs), 4)
-    for i, qi in enumerate(qs):
-        assert same_rotation(back[i], qi)
 
 
 @PROPERTY
@@ -750,8 +704,6 @@ def test_geometry_errors() -> None:
             pose_to_matrix(Pose(orientation=bad))
         with pytest.raises(ValueError, match="quaternion is zero or not finite"):
             transform_to_matrix(Transform(rotation=bad))
-    with pytest.raises(ValueError, match=r"\(\.\.\., 4\)"):
-        quaternion_to_matrix([0.0, 0.0, 1.0])
     with pytest.raises(ValueError, match="not a rotation"):
         matrix_to_pose(np.diag([2.0, 2.0, 2.0, 1.0]))
     with pytest.raises(ValueError, match="not a rotation"):
@@ -760,8 +712,6 @@ def test_geometry_errors() -> None:
         matrix_to_pose(np.ones((4, 4)))
     with pytest.raises(ValueError, match=r"\(4, 4\) or \(3, 4\)"):
         matrix_to_pose(np.eye(3))
-    with pytest.raises(ValueError, match="not finite"):
-        matrix_to_quaternion(np.full((3, 3), math.nan))
     with pytest.raises(ValueError, match="translation is not finite"):
         matrix_to_pose(np.array([[1, 0, 0, math.inf], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]], float))
 

@@ -225,7 +225,7 @@ def test_bad_input_is_answered_and_the_node_keeps_running(bags, ros, launch):
 def test_camera_pose_from_parameters_and_a_missing_model(bags, ros, launch):
     """A calibrated camera pose given as a parameter replaces /tf_static; open_vocab without weights answers
     MODEL_UNAVAILABLE (and keeps running) instead of dying."""
-    from contact_common.conversions import matrix_to_quaternion
+    from contact_geometry.rotations import matrix_to_quaternion
     from contact_interfaces.msg import ErrorCode
 
     T = bags["T_base_optical"]

@@ -10,6 +10,7 @@ import pytest
 from scipy.spatial import cKDTree
 
 from contact_common.errors import ContactError, error_code
+from contact_geometry.rotations import axis_angle_to_quaternion, random_quaternions, rotation_angle
 from contact_planner.benchmarks.rrt_connect import PythonRRTConnect
 from contact_planner.benchmarks.scenes import make_problem, object_cloud
 from contact_planner.core.collision import (
@@ -17,15 +18,7 @@ from contact_planner.core.collision import (
     ObjectModel,
     voxel_downsample,
 )
-from contact_planner.core.geometry import (
-    axis_angle_to_quaternion,
-    densify,
-    displacement_bound,
-    interpolate,
-    random_rotations,
-    rotation_angle,
-    transform_points,
-)
+from contact_planner.core.geometry import densify, displacement_bound, interpolate, transform_points
 from contact_planner.core.motion import SampledMotionValidator
 from contact_planner.core.pipeline import ObjectTrajectoryPlanner, PlannerConfig
 from contact_planner.core.repair import repair_waypoint
@@ -62,7 +55,7 @@ def as_problem(p, **kw) -> PlanningProblem:
 
 
 def random_poses(rng, lo, hi, n) -> np.ndarray:
-    return np.c_[rng.uniform(lo, hi, (n, 3)), random_rotations(rng, n)]
+    return np.c_[rng.uniform(lo, hi, (n, 3)), random_quaternions(rng, n)]
 
 
 # ----------------------------------------------------------------------------------------------- geometry
@@ -93,7 +86,7 @@ def test_rotation_angle_and_displacement_bound():
     rng = np.random.default_rng(1)
     assert rotation_angle(np.array([0, 0, 0, 1.0]), axis_angle_to_quaternion(np.array([0, 0, 0.3]))) == \
         pytest.approx(0.3)
-    q = random_rotations(rng, 1)[0]
+    q = random_quaternions(rng, 1)[0]
     assert rotation_angle(q, -q) == pytest.approx(0.0, abs=1e-12)  # q and −q are one rotation
     points = object_cloud("mug")
     radius = float(np.linalg.norm(points, axis=1).max())
@@ -238,7 +231,7 @@ def test_motion_validator_accepts_only_collision_free_motions(wall, wall_parts, 
         b = a.copy()
         b[:3] += rng.normal(0, 0.08, 3)
         b[:3] = np.clip(b[:3], wall.bounds_lo, wall.bounds_hi)
-        b[3:] = random_rotations(rng, 1)[0] if rng.random() < 0.3 else b[3:]
+        b[3:] = random_quaternions(rng, 1)[0] if rng.random() < 0.3 else b[3:]
         if validator.check(a, b):
             accepted += 1
             assert recheck(np.array([a, b]), wall.object_points, wall.scene_points) >= MARGIN - 1e-9

@@ -29,6 +29,7 @@ import pytest
 import yaml
 
 from contact_description import assembly, description, paths
+from contact_geometry.rotations import matrix_to_rpy, rpy_to_matrix, xyz_rpy_matrix
 
 ROOT = Path(__file__).resolve().parents[2]
 CONFIG = ROOT / "config" / "robots"
@@ -300,9 +301,9 @@ def test_hand_sits_on_the_flange_at_the_mount_transform(robots, name):
     joint, parent, child = HANDS[name]
     mount = robot.mounts[joint]
     assert (mount.parent, mount.child) == (parent, child)
-    expected = assembly.transform(mount.xyz, mount.rpy)
+    expected = xyz_rpy_matrix(mount.xyz, mount.rpy)
     config = yaml.safe_load((CONFIG / f"{name}.yaml").read_text())["parts"][1]["mount"]
-    assert np.allclose(expected, assembly.transform(config["xyz"], config["rpy"]))
+    assert np.allclose(expected, xyz_rpy_matrix(config["xyz"], config["rpy"]))
     rng = np.random.default_rng(11)
     model = Pin(robot.urdf_path)
     with bullet(robot.urdf_path) as sim:
@@ -324,7 +325,7 @@ def test_hand_mount_is_configurable(tmp_path):
     model = Pin(robot.urdf_path)
     model.set({})
     relative = np.linalg.inv(model.pose("flange")) @ model.pose("palm_lower")
-    assert np.allclose(relative, assembly.transform([0.01, 0.02, 0.03], [0.1, -0.2, 0.3]), atol=1e-12)
+    assert np.allclose(relative, xyz_rpy_matrix([0.01, 0.02, 0.03], [0.1, -0.2, 0.3]), atol=1e-12)
 
 
 def test_movo_arms_at_the_published_offsets(robots):
@@ -345,7 +346,7 @@ def test_movo_arms_at_the_published_offsets(robots):
         torso = model.pose("linear_actuator_link")[:3, 3]
         assert np.allclose(torso, (0.0771402, 0.0, 0.0762 + 0.3938763 + lift), atol=1e-12)
         rel = np.linalg.inv(model.pose("linear_actuator_link")) @ model.pose("left_base_link")
-        assert np.allclose(rel, assembly.transform(left.xyz, left.rpy), atol=1e-12)
+        assert np.allclose(rel, xyz_rpy_matrix(left.xyz, left.rpy), atol=1e-12)
 
 
 def test_mirrored_movo_arm_is_the_mirror_image(robots):
@@ -407,13 +408,13 @@ def test_rpy_round_trip_and_mirrored_origin():
     for _ in range(200):
         rpy = rng.uniform(-math.pi, math.pi, 3)
         rpy[1] /= 2
-        back = assembly.matrix_to_rpy(assembly.rpy_to_matrix(rpy))
-        assert np.allclose(assembly.rpy_to_matrix(back), assembly.rpy_to_matrix(rpy), atol=1e-12)
+        back = matrix_to_rpy(rpy_to_matrix(rpy))
+        assert np.allclose(rpy_to_matrix(back), rpy_to_matrix(rpy), atol=1e-12)
     xyz, rpy = (0.1, -0.2, 0.3), (0.4, -0.5, 0.6)
     m = assembly.reflection("xz")
     mirrored_xyz, mirrored_rpy = assembly.mirrored_origin(xyz, rpy)
     assert np.allclose(mirrored_xyz, (0.1, 0.2, 0.3))
-    assert np.allclose(assembly.rpy_to_matrix(mirrored_rpy), m @ assembly.rpy_to_matrix(rpy) @ m)
+    assert np.allclose(rpy_to_matrix(mirrored_rpy), m @ rpy_to_matrix(rpy) @ m)
     assert assembly.mirrored_origin(xyz, rpy, mirror_rotation=False)[1] == rpy
 
 

@@ -21,9 +21,9 @@ import pybullet as p
 import pytest
 
 from contact_common.conversions import Intrinsics
+from contact_geometry.rotations import matrix_to_quaternion
 from sim_bridge.core import egl
 from sim_bridge.core.camera import PybulletCamera, depth_passes, depth_to_millimetres, look_at
-from sim_bridge.core.spatial import matrix_to_quaternion
 from sim_bridge.core.view_bounds import nearest_depth
 from sim_bridge.core.world import SimWorld, WorldSpec
 

@@ -8,6 +8,7 @@ import pytest
 
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError, error_code
+from contact_geometry.rotations import matrix_to_rotation_vector, quaternion_to_matrix, rotation_vector_to_matrix
 from sim_bridge.core.camera import PybulletCamera, look_at
 from sim_bridge.core.contact_forces import apply_contact_forces
 from sim_bridge.core.deformables import PlasticineParams, TshirtParams, cloth_mesh, plasticine_mesh
@@ -15,7 +16,6 @@ from sim_bridge.core.meshes import connected_components
 from sim_bridge.core.scene import build_scene, decode_segmentation
 from sim_bridge.core.scene_config import SceneConfigError, parse_scene_config
 from sim_bridge.core.scene_library import available_scenes, load_scene_config
-from sim_bridge.core.spatial import quaternion_to_matrix, rotation_matrix, rotation_vector
 
 SCENES = ["kitchen", "tabletop", "cloth", "rope", "plasticine"]
 
@@ -264,12 +264,12 @@ def test_apply_contact_forces_matches_newton_euler(client, cache, tmp_path):
     for _ in range(n):
         torque = sum(np.cross(r, R.T @ f) for r, f in zip(r_body, forces))
         omega = omega + dt * (torque - np.cross(omega, inertia * omega)) / inertia
-        R = R @ rotation_matrix(omega * dt)
-    expected_rot = rotation_vector(R @ com0[:3, :3].T)
+        R = R @ rotation_vector_to_matrix(omega * dt)
+    expected_rot = matrix_to_rotation_vector(R @ com0[:3, :3].T)
     assert np.linalg.norm(expected_rot) > 0.5  # a real rotation, not a near-zero one
     assert np.linalg.norm(dR - expected_rot) < 0.03 * np.linalg.norm(expected_rot)
     # The link frame turned with the centre-of-mass frame.
-    np.testing.assert_allclose(rotation_vector(T1[:3, :3] @ T0[:3, :3].T), dR, atol=1e-9)
+    np.testing.assert_allclose(matrix_to_rotation_vector(T1[:3, :3] @ T0[:3, :3].T), dR, atol=1e-9)
 
 
 def test_apply_contact_forces_refuses_soft_bodies_and_bad_shapes(client, cache):

@@ -37,6 +37,8 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Point, Pose, PoseArray, Quaternion, Transform, Vector3, Wrench
 from sensor_msgs.msg import CameraInfo, Image, PointCloud2, PointField
 
+from contact_geometry.rotations import matrix_to_quaternion, quaternion_to_matrix
+
 __all__ = [
     "IMAGE_ENCODINGS",
     "Intrinsics",
@@ -55,7 +57,6 @@ __all__ = [
     "image_to_array",
     "intrinsics_to_camera_info",
     "matrix_to_pose",
-    "matrix_to_quaternion",
     "matrix_to_transform",
     "ns_to_stamp",
     "pack_rgb",
@@ -63,7 +64,6 @@ __all__ = [
     "points_to_cloud",
     "pose_array_to_array",
     "pose_to_matrix",
-    "quaternion_to_matrix",
     "stamp_to_ns",
     "stamp_to_sec",
     "to_sequence",
@@ -805,65 +805,6 @@ def intrinsics_to_camera_info(intr: Intrinsics, stamp: StampLike = None) -> Came
 # ---------------------------------------------------------------------------------------------------------------
 
 _ORTHONORMAL_TOL = 1e-3  # max |RᵀR - I| accepted as "a rotation with numerical drift" by matrix_to_pose
-
-
-def quaternion_to_matrix(q: Sequence[float] | np.ndarray) -> np.ndarray:
-    """Quaternion(s) ``(..., 4)`` as (x, y, z, w) → rotation matrices ``(..., 3, 3)``.
-
-    Quaternions are normalised first; a zero, NaN or infinite quaternion raises ``ValueError``.
-    """
-    qa = np.asarray(q, dtype=np.float64)
-    if qa.ndim < 1 or qa.shape[-1] != 4:
-        raise ValueError(f"quaternion needs shape (..., 4) as (x, y, z, w), got {qa.shape}")
-    norm = np.linalg.norm(qa, axis=-1, keepdims=True)
-    if not (np.isfinite(qa).all() and np.all(norm > 1e-12)):
-        raise ValueError(f"quaternion is zero or not finite: {qa.tolist()}")
-    x, y, z, w = np.moveaxis(qa / norm, -1, 0)
-    r = np.empty((*qa.shape[:-1], 3, 3))
-    r[..., 0, 0] = 1.0 - 2.0 * (y * y + z * z)
-    r[..., 0, 1] = 2.0 * (x * y - z * w)
-    r[..., 0, 2] = 2.0 * (x * z + y * w)
-    r[..., 1, 0] = 2.0 * (x * y + z * w)
-    r[..., 1, 1] = 1.0 - 2.0 * (x * x + z * z)
-    r[..., 1, 2] = 2.0 * (y * z - x * w)
-    r[..., 2, 0] = 2.0 * (x * z - y * w)
-    r[..., 2, 1] = 2.0 * (y * z + x * w)
-    r[..., 2, 2] = 1.0 - 2.0 * (x * x + y * y)
-    return r
-
-
-def matrix_to_quaternion(r: np.ndarray) -> np.ndarray:
-    """Rotation matrices ``(..., 3, 3)`` (or homogeneous ``(..., 4, 4)``) → unit quaternions (x, y, z, w), w ≥ 0.
-
-    Shepperd's method: of 4w², 4x², 4y², 4z² (all linear in the matrix entries) the largest is taken as the
-    pivot, so no division by a small number happens for any rotation, including 180° ones. The input is not
-    re-orthonormalised (see :func:`matrix_to_pose`); the result is normalised.
-    """
-    m = np.asarray(r, dtype=np.float64)
-    if m.ndim < 2 or m.shape[-2:] not in ((3, 3), (4, 4)):
-        raise ValueError(f"matrix_to_quaternion needs shape (..., 3, 3) or (..., 4, 4), got {m.shape}")
-    if not np.isfinite(m).all():
-        raise ValueError("matrix_to_quaternion: matrix is not finite")
-    m = m[..., :3, :3]
-    m00, m01, m02 = m[..., 0, 0], m[..., 0, 1], m[..., 0, 2]
-    m10, m11, m12 = m[..., 1, 0], m[..., 1, 1], m[..., 1, 2]
-    m20, m21, m22 = m[..., 2, 0], m[..., 2, 1], m[..., 2, 2]
-    trace = m00 + m11 + m22
-    pivots = np.stack([1.0 + trace, 1.0 + 2.0 * m00 - trace, 1.0 + 2.0 * m11 - trace, 1.0 + 2.0 * m22 - trace])
-    which = np.argmax(pivots, axis=0)
-    s = 2.0 * np.sqrt(np.maximum(np.take_along_axis(pivots, which[None], axis=0)[0], 1e-300))  # = 4 * pivot comp.
-    # Each candidate row is (x, y, z, w) computed with its own pivot; only the selected one is kept.
-    cands = np.stack(
-        [
-            np.stack([(m21 - m12) / s, (m02 - m20) / s, (m10 - m01) / s, 0.25 * s], axis=-1),
-            np.stack([0.25 * s, (m01 + m10) / s, (m02 + m20) / s, (m21 - m12) / s], axis=-1),
-            np.stack([(m01 + m10) / s, 0.25 * s, (m12 + m21) / s, (m02 - m20) / s], axis=-1),
-            np.stack([(m02 + m20) / s, (m12 + m21) / s, 0.25 * s, (m10 - m01) / s], axis=-1),
-        ]
-    )
-    q = np.take_along_axis(cands, which[None, ..., None], axis=0)[0]
-    q /= np.linalg.norm(q, axis=-1, keepdims=True)
-    return np.where(q[..., 3:4] < 0.0, -q, q)
 
 
 def _nearest_rotation(m: np.ndarray, what: str) -> np.ndarray:

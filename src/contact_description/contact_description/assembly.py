@@ -25,6 +25,8 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_geometry.rotations import matrix_to_rpy, rpy_to_matrix
+
 Vec3 = tuple[float, float, float]
 MOVABLE_TYPES = ("revolute", "continuous", "prismatic", "floating", "planar")
 
@@ -280,32 +282,6 @@ def _fmt(values: Iterable[float]) -> str:
 
 
 # ------------------------------------------------------------------------------------------------ transforms
-
-def rpy_to_matrix(rpy: Iterable[float]) -> np.ndarray:
-    r, p, y = (float(v) for v in rpy)
-    cr, sr, cp, sp, cy, sy = math.cos(r), math.sin(r), math.cos(p), math.sin(p), math.cos(y), math.sin(y)
-    return np.array([
-        [cy * cp, cy * sp * sr - sy * cr, cy * sp * cr + sy * sr],
-        [sy * cp, sy * sp * sr + cy * cr, sy * sp * cr - cy * sr],
-        [-sp, cp * sr, cp * cr],
-    ])
-
-
-def matrix_to_rpy(matrix: np.ndarray) -> Vec3:
-    m = np.asarray(matrix, dtype=float)
-    pitch = math.atan2(-m[2, 0], math.hypot(m[0, 0], m[1, 0]))
-    if math.cos(pitch) < 1e-9:  # gimbal lock: put all of the yaw into roll
-        return math.atan2(-m[1, 2], m[1, 1]), pitch, 0.0
-    return math.atan2(m[2, 1], m[2, 2]), pitch, math.atan2(m[1, 0], m[0, 0])
-
-
-def transform(xyz: Iterable[float], rpy: Iterable[float]) -> np.ndarray:
-    """The 4x4 homogeneous transform of a URDF origin."""
-    t = np.eye(4)
-    t[:3, :3] = rpy_to_matrix(rpy)
-    t[:3, 3] = np.asarray(list(xyz), dtype=float)
-    return t
-
 
 _PLANE_NORMALS = {"xz": 1, "yz": 0, "xy": 2}
 

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from contact_common.conversions import quaternion_to_matrix
+from contact_geometry.rotations import quaternion_to_matrix
 from contact_perception.core.backend import Backend
 from contact_perception.core.cloud import CloudParams
 from contact_perception.core.geometric import GeometricBackend, GeometricParams

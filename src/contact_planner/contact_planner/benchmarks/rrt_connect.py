@@ -13,7 +13,8 @@ import time
 
 import numpy as np
 
-from contact_planner.core.geometry import interpolate, random_rotations
+from contact_geometry.rotations import random_quaternions
+from contact_planner.core.geometry import interpolate
 
 TRAPPED, ADVANCED, REACHED = 0, 1, 2
 
@@ -61,7 +62,7 @@ class PythonRRTConnect:
         self.rng = np.random.default_rng(seed)
 
     def _sample(self) -> np.ndarray:
-        return np.concatenate([self.rng.uniform(self.lo, self.hi), random_rotations(self.rng, 1)[0]])
+        return np.concatenate([self.rng.uniform(self.lo, self.hi), random_quaternions(self.rng, 1)[0]])
 
     def _extend(self, tree: _Tree, target: np.ndarray) -> tuple[int, int]:
         d = se3_distance(target, tree.poses[: tree.n], self.w)

@@ -20,7 +20,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contact_planner.core.geometry import axis_angle_to_quaternion, quaternion_multiply, quaternion_to_matrix
+from contact_geometry.rotations import axis_angle_to_quaternion, quaternion_multiply, quaternion_to_matrix
 
 OBJECTS = ("box", "cylinder", "mug")
 SCENES = ("wall", "shelf", "microwave", "table", "passage")
@@ -135,7 +135,7 @@ def _pose(xyz, quat) -> np.ndarray:
 
 
 def _extent(points: np.ndarray, quat: np.ndarray) -> np.ndarray:
-    return np.ptp(points @ quaternion_to_matrix(quat).T, axis=0)
+    return np.ptp(points @ quaternion_to_matrix(quat, normalize=False).T, axis=0)
 
 
 def make_problem(scene: str, object_kind: str, seed: int, n_object_points: int = 2048,

@@ -34,7 +34,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from contact_planner.core.geometry import as_poses, quaternion_to_matrix
+from contact_geometry.rotations import quaternion_to_matrix
+from contact_planner.core.geometry import as_poses
 
 SQRT3 = math.sqrt(3.0)
 
@@ -377,7 +378,7 @@ class FclCollisionChecker:
         if self._scene_obj is None:
             return np.full(len(poses), self.cap)
         fcl = self._fcl
-        rot = quaternion_to_matrix(poses[:, 3:])
+        rot = quaternion_to_matrix(poses[:, 3:], normalize=False)
         centers = np.einsum("pij,kj->pki", rot, self.object.centers) + poses[:, None, :3]
         out = np.full(len(poses), self.extra_m)
         for p in range(len(poses)):

@@ -15,66 +15,13 @@ import math
 
 import numpy as np
 
-_EPS = 1e-12
+from contact_geometry.rotations import quaternion_to_matrix, rotation_angle
 
 
 def as_poses(poses: np.ndarray) -> np.ndarray:
     """Any ``(7,)`` or ``(N, 7)`` input → a float64 ``(N, 7)`` array (a view where possible)."""
     a = np.asarray(poses, dtype=np.float64)
     return a.reshape(1, 7) if a.shape == (7,) else a
-
-
-def quaternion_to_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``(..., 4)`` (x, y, z, w) → rotation matrices ``(..., 3, 3)`` (not re-normalised)."""
-    q = np.asarray(q, dtype=np.float64)
-    x, y, z, w = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
-    xx, yy, zz = x * x, y * y, z * z
-    xy, xz, yz, wx, wy, wz = x * y, x * z, y * z, w * x, w * y, w * z
-    r = np.empty((*q.shape[:-1], 3, 3))
-    r[..., 0, 0] = 1.0 - 2.0 * (yy + zz)
-    r[..., 0, 1] = 2.0 * (xy - wz)
-    r[..., 0, 2] = 2.0 * (xz + wy)
-    r[..., 1, 0] = 2.0 * (xy + wz)
-    r[..., 1, 1] = 1.0 - 2.0 * (xx + zz)
-    r[..., 1, 2] = 2.0 * (yz - wx)
-    r[..., 2, 0] = 2.0 * (xz - wy)
-    r[..., 2, 1] = 2.0 * (yz + wx)
-    r[..., 2, 2] = 1.0 - 2.0 * (xx + yy)
-    return r
-
-
-def quaternion_multiply(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product ``a ⊗ b`` of ``(..., 4)`` quaternions (x, y, z, w)."""
-    ax, ay, az, aw = np.moveaxis(np.asarray(a, dtype=np.float64), -1, 0)
-    bx, by, bz, bw = np.moveaxis(np.asarray(b, dtype=np.float64), -1, 0)
-    return np.stack(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ],
-        axis=-1,
-    )
-
-
-def axis_angle_to_quaternion(rotvec: np.ndarray) -> np.ndarray:
-    """Rotation vectors ``(..., 3)`` (axis × angle, rad) → unit quaternions ``(..., 4)``."""
-    v = np.asarray(rotvec, dtype=np.float64)
-    angle = np.linalg.norm(v, axis=-1, keepdims=True)
-    half = 0.5 * angle
-    # sin(half)/angle → 1/2 as angle → 0
-    scale = np.where(angle > 1e-9, np.sin(half) / np.maximum(angle, 1e-300), 0.5)
-    return np.concatenate([v * scale, np.cos(half)], axis=-1)
-
-
-def rotation_angle(qa: np.ndarray, qb: np.ndarray) -> np.ndarray:
-    """Angle [rad] of the rotation between unit quaternions, the shorter way (accurate for tiny angles too)."""
-    qa, qb = np.asarray(qa, dtype=np.float64), np.asarray(qb, dtype=np.float64)
-    sign = np.where(np.sum(qa * qb, axis=-1, keepdims=True) < 0.0, -1.0, 1.0)
-    qb = qb * sign
-    # For unit quaternions at angle φ on S³: |qa − qb| = 2 sin(φ/2), |qa + qb| = 2 cos(φ/2); rotation angle = 2φ.
-    return 4.0 * np.arctan2(np.linalg.norm(qa - qb, axis=-1), np.linalg.norm(qa + qb, axis=-1))
 
 
 def displacement_bound(a: np.ndarray, b: np.ndarray, radius_m: float) -> np.ndarray:
@@ -140,12 +87,4 @@ def densify(poses: np.ndarray, max_translation_step: float, max_rotation_step: f
 def transform_points(pose: np.ndarray, points: np.ndarray) -> np.ndarray:
     """Body-frame points ``(N, 3)`` → planning frame at one pose ``(7,)``."""
     pose = np.asarray(pose, dtype=np.float64).reshape(7)
-    return points @ quaternion_to_matrix(pose[3:]).T + pose[:3]
-
-
-def random_rotations(rng: np.random.Generator, n: int) -> np.ndarray:
-    """``n`` uniformly distributed unit quaternions (Shoemake)."""
-    u1, u2, u3 = rng.random((3, n))
-    a, b = np.sqrt(1.0 - u1), np.sqrt(u1)
-    t2, t3 = 2 * np.pi * u2, 2 * np.pi * u3
-    return np.stack([a * np.sin(t2), a * np.cos(t2), b * np.sin(t3), b * np.cos(t3)], axis=1)
+    return points @ quaternion_to_matrix(pose[3:], normalize=False).T + pose[:3]

@@ -26,6 +26,8 @@ import math
 import numpy as np
 from numba import njit
 
+from contact_geometry.kernels import quaternion_to_matrix_into
+
 _STACK = 512  # conservative advancement's interval stack (initial split ≤ 32 + one per bisection level)
 
 
@@ -111,21 +113,6 @@ def nearest_many(queries, ub, spts, cell_start, sat, origin, inv_cell):
     return out
 
 
-@njit(cache=True, nogil=True, inline="always")
-def _rotation(qx, qy, qz, qw, r):
-    xx, yy, zz = qx * qx, qy * qy, qz * qz
-    xy, xz, yz, wx, wy, wz = qx * qy, qx * qz, qy * qz, qw * qx, qw * qy, qw * qz
-    r[0, 0] = 1.0 - 2.0 * (yy + zz)
-    r[0, 1] = 2.0 * (xy - wz)
-    r[0, 2] = 2.0 * (xz + wy)
-    r[1, 0] = 2.0 * (xy + wz)
-    r[1, 1] = 1.0 - 2.0 * (xx + zz)
-    r[1, 2] = 2.0 * (yz - wx)
-    r[2, 0] = 2.0 * (xz - wy)
-    r[2, 1] = 2.0 * (yz + wx)
-    r[2, 2] = 1.0 - 2.0 * (xx + yy)
-
-
 @njit(cache=True, nogil=True)
 def pose_clearance(pose, need, stop_below, params, centers, radii, children, fine_centers, fine_radii,
                    fine_offsets, grouped, spts, cell_start, sat, origin, inv_cell):
@@ -144,7 +131,7 @@ def pose_clearance(pose, need, stop_below, params, centers, radii, children, fin
     exact = params[2] > 0.5
     inflation = params[3]
     r = np.empty((3, 3))
-    _rotation(pose[3], pose[4], pose[5], pose[6], r)
+    quaternion_to_matrix_into(pose[3], pose[4], pose[5], pose[6], r)
     px, py, pz = pose[0], pose[1], pose[2]
     result = params[4]
     # The body-to-world transform is written out at each level on purpose: a shared helper (inlined by numba or
@@ -206,7 +193,10 @@ def clearances(poses, need, stop_below, params, centers, radii, children, fine_c
 
 @njit(cache=True, nogil=True)
 def _angle(a, b):
-    """Rotation angle [rad] between the quaternions of poses ``a`` and ``b`` (as :func:`~.geometry.rotation_angle`)."""
+    """Rotation angle [rad] between the quaternions of poses ``a`` and ``b``.
+
+    The jitted twin of :func:`contact_geometry.rotations.rotation_angle` (the same formula): compiled code cannot
+    call that numpy-vectorised function."""
     dot = a[3] * b[3] + a[4] * b[4] + a[5] * b[5] + a[6] * b[6]
     sign = -1.0 if dot < 0.0 else 1.0
     dm = 0.0

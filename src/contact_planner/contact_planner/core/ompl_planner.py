@@ -20,7 +20,7 @@ import time
 
 import numpy as np
 
-from contact_planner.core.geometry import rotation_angle
+from contact_geometry.rotations import rotation_angle
 
 _OMPL = None
 _MOTION_VALIDATOR = None

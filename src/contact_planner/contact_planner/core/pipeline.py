@@ -24,9 +24,10 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.rotations import rotation_angle
 from contact_planner.core.collision import CollisionChecker, FclCollisionChecker, ObjectModel, SceneModel
 from contact_planner.core.deadline import Deadline
-from contact_planner.core.geometry import densify, rotation_angle
+from contact_planner.core.geometry import densify
 from contact_planner.core.motion import ClearanceMotionValidator, SampledMotionValidator
 from contact_planner.core.ompl_planner import GeodesicSetup, OmplSetup, seed_ompl
 from contact_planner.core.repair import repair_waypoint

@@ -15,11 +15,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_common.errors import ContactError
-from contact_planner.core.geometry import (
-    axis_angle_to_quaternion,
-    quaternion_multiply,
-    rotation_angle,
-)
+from contact_geometry.rotations import axis_angle_to_quaternion, quaternion_multiply, rotation_angle
 
 
 @dataclass(frozen=True)

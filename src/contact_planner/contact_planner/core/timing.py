@@ -24,7 +24,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from contact_planner.core.geometry import as_poses, quaternion_multiply
+from contact_geometry.rotations import quaternion_multiply
+from contact_planner.core.geometry import as_poses
 
 
 @dataclass(frozen=True)

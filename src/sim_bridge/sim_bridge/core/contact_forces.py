@@ -9,8 +9,8 @@ from collections.abc import Iterable
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.rotations import matrix_to_rotation_vector, pose_matrix
 from sim_bridge.core.scene import Scene
-from sim_bridge.core.spatial import pose_matrix, rotation_vector
 
 
 def _com_frame(scene: Scene, body: int, link: int) -> np.ndarray:
@@ -84,4 +84,4 @@ def apply_contact_forces(
             )
         scene.step(1)
     T1 = frame()
-    return T1[:3, 3] - T0[:3, 3], rotation_vector(T1[:3, :3] @ T0[:3, :3].T)
+    return T1[:3, 3] - T0[:3, 3], matrix_to_rotation_vector(T1[:3, :3] @ T0[:3, :3].T)

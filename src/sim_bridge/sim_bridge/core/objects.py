@@ -40,8 +40,8 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from contact_geometry.rotations import rpy_to_matrix
 from sim_bridge.core.meshes import Mesh, cached_file, mass_properties, prism, revolve, tube
-from sim_bridge.core.spatial import rpy_matrix
 
 RGBA = tuple[float, float, float, float]
 
@@ -98,7 +98,7 @@ class Shape:
 
     def unit_mass_properties(self) -> tuple[float, np.ndarray, np.ndarray]:
         """Volume, centroid (link frame) and inertia about the centroid (link axes) per unit density."""
-        R = rpy_matrix(self.rpy)
+        R = rpy_to_matrix(self.rpy)
         if self.kind == "box":
             x, y, z = self.size
             vol = x * y * z

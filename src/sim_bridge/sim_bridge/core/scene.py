@@ -34,6 +34,7 @@ from typing import Any
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.rotations import matrix_to_pose, pose_matrix, rpy_to_matrix
 from sim_bridge.core import deformables, objects
 from sim_bridge.core.scene_config import (
     OBJECT_TYPES,
@@ -46,7 +47,6 @@ from sim_bridge.core.scene_config import (
     resolve_files,
 )
 from sim_bridge.core.scene_library import load_scene_config
-from sim_bridge.core.spatial import matrix_to_pose, pose_matrix, rpy_matrix
 
 # ---------------------------------------------------------------------------------------------------------------
 # The built scene
@@ -430,7 +430,8 @@ def _place(scene: Scene, cfg: ObjectConfig, rng: np.random.Generator | None) -> 
         raise ContactError("INVALID_INPUT", f"{cfg.name}: the scene has no table")
     top = _support_top(scene, cfg.support)
     T = np.eye(4)
-    T[:3, :3] = rpy_matrix([0.0, 0.0, math.radians(cfg.jitter.yaw_deg) * u[2]]) @ rpy_matrix(np.radians(cfg.rpy_deg))
+    jitter = rpy_to_matrix([0.0, 0.0, math.radians(cfg.jitter.yaw_deg) * u[2]])
+    T[:3, :3] = jitter @ rpy_to_matrix(np.radians(cfg.rpy_deg))
     T[:2, 3] = np.asarray(cfg.xy) + cfg.jitter.xy_m * u[:2]
     T[2, 3] = top + cfg.z + 0.5  # clear of everything while its extent is measured
     obj = _load_object(scene, cfg, T)
@@ -611,7 +612,7 @@ def _place_random_objects(scene: Scene, cfg: RandomObjectsConfig, rng: np.random
         while unique in scene.objects:
             unique, n = f"{name}_{n}", n + 1
         T = np.eye(4)
-        T[:3, :3] = rpy_matrix([0.0, 0.0, rng.uniform(-math.pi, math.pi) if cfg.random_yaw else 0.0])
+        T[:3, :3] = rpy_to_matrix([0.0, 0.0, rng.uniform(-math.pi, math.pi) if cfg.random_yaw else 0.0])
         T[:3, 3] = [0.0, 0.0, table.height_m + 1.0 + 0.5 * k]
         _load_object(scene, ObjectConfig(name=unique, type="urdf", params=UrdfParams(str(path), scale)), T)
         a, b = scene.aabb(unique)

@@ -13,6 +13,7 @@ from collections.abc import Iterable
 import numpy as np
 
 from contact_common.conversions import Intrinsics
+from contact_geometry.rotations import pose_matrix, quaternion_to_matrix
 
 
 def frustum_planes(intrinsics: Intrinsics, margin_px: float = 1.0) -> np.ndarray:
@@ -96,13 +97,14 @@ def scene_boxes(client: int, soft: Iterable[int] = ()) -> tuple[np.ndarray, np.n
         frames = {}  # link → rotations (2, 3, 3) and origins (2, 3, 1) of its link and inertial frames
         if links:
             states = p.getLinkStates(body, links, physicsClientId=client)
-            R = _rotations([q for st in states for q in (st[5], st[1])]).reshape(len(links), 2, 3, 3)
+            quats = np.array([q for st in states for q in (st[5], st[1])], dtype=np.float64).reshape(-1, 4)
+            R = quaternion_to_matrix(quats, normalize=False).reshape(len(links), 2, 3, 3)
             t = np.array([x for st in states for x in (st[4], st[0])], dtype=np.float64).reshape(len(links), 2, 3, 1)
             frames = {link: (R[k], t[k]) for k, link in enumerate(links)}
         if -1 in visuals:  # the base pose is its inertial frame's
             position, orientation = p.getBasePositionAndOrientation(body, physicsClientId=client)
             inertial = visuals[-1][1]
-            R_in = _rotations([orientation])[0]
+            R_in = quaternion_to_matrix(np.asarray(orientation, dtype=np.float64), normalize=False)
             R_link = R_in @ inertial[:3, :3].T
             t_link = np.asarray(position) - R_link @ inertial[:3, 3]
             frames[-1] = (np.stack([R_link, R_in]), np.stack([t_link, position]).reshape(2, 3, 1))
@@ -118,25 +120,6 @@ def scene_boxes(client: int, soft: Iterable[int] = ()) -> tuple[np.ndarray, np.n
     if not lo:
         return np.zeros((0, 3)), np.zeros((0, 3))
     return np.array(lo, dtype=np.float64), np.array(hi, dtype=np.float64)
-
-
-def _rotations(quaternions) -> np.ndarray:
-    """(N, 4) quaternions (x, y, z, w) → (N, 3, 3) rotation matrices."""
-    x, y, z, w = np.asarray(quaternions, dtype=np.float64).reshape(-1, 4).T
-    return np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w),
-            2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w),
-            2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    ).reshape(-1, 3, 3)  # fmt: skip
-
-
-def _pose(position, orientation) -> np.ndarray:
-    T = np.eye(4)
-    T[:3, :3], T[:3, 3] = _rotations([orientation])[0], position
-    return T
 
 
 _VISUALS: dict[tuple, dict[int, tuple[np.ndarray | None, np.ndarray]]] = {}
@@ -159,12 +142,12 @@ def _link_visuals(client: int, body: int) -> dict[int, tuple[np.ndarray | None, 
                 corners[link] = None
                 continue
             box = np.array(np.meshgrid(*local.T, indexing="ij")).reshape(3, -1)
-            T = _pose(shape[5], shape[6])
+            T = pose_matrix(shape[5], shape[6])
             corners.setdefault(link, []).append(T[:3, :3] @ box + T[:3, 3:])
         _VISUALS[key] = {
             link: (
                 None if c is None else np.hstack(c),
-                _pose(*p.getDynamicsInfo(body, link, physicsClientId=client)[3:5]),
+                pose_matrix(*p.getDynamicsInfo(body, link, physicsClientId=client)[3:5]),
             )
             for link, c in corners.items()
         }
