@@ -21,6 +21,7 @@
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): rosbags, lz4, backports-zstd -->
 
   <test_depend>python3-pytest</test_depend>

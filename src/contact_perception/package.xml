@@ -19,6 +19,7 @@
   <exec_depend>python3-opencv</exec_depend>
   <exec_depend>python3-open3d</exec_depend>
   <exec_depend>python3-torch</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): transformers -->
 
   <test_depend>python3-pytest</test_depend>

@@ -17,6 +17,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-numba</exec_depend>
   <exec_depend>ompl</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): python-fcl -->
 
   <test_depend>python3-pytest</test_depend>

@@ -21,6 +21,7 @@
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet -->
 
   <test_depend>python3-pytest</test_depend>
