@@ -19,8 +19,8 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_geometry.sampling import farthest_point_indices
 from contact_net.core.hands import hand_cloud, link_visuals
-from contact_net.core.surface import farthest_point_sampling
 
 
 def _resolve_mesh_paths(urdf_xml: str, base: Path) -> str:
@@ -72,7 +72,7 @@ def urdf_hand_cloud(urdf: str | Path, joints: dict[str, float] | None = None, n_
         raise ValueError(f"{urdf} has no visual geometry")
     mesh = trimesh.util.concatenate(meshes)
     pts, faces = trimesh.sample.sample_surface(mesh, 8 * n_points, seed=seed)
-    idx = farthest_point_sampling(pts, n_points, start=0)
+    idx = farthest_point_indices(pts, n_points, start=0)
     return np.concatenate([pts[idx], mesh.face_normals[faces][idx]], axis=1).astype(np.float32)
 
 

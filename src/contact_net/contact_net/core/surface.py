@@ -29,6 +29,8 @@ from scipy import sparse
 from scipy.spatial import cKDTree
 from scipy.spatial.transform import Rotation
 
+from contact_geometry.sampling import farthest_point_indices
+
 N_POINTS = 2048
 N_REGIONS = 32
 KNN = 10
@@ -112,21 +114,9 @@ def camera_rays(center: np.ndarray, bounding_radius: float, rng: np.random.Gener
     return np.concatenate(origins), np.concatenate(directions)
 
 
-def farthest_point_sampling(points: np.ndarray, n: int, start: int = 0) -> np.ndarray:
-    """Indices of ``n`` points by farthest-point sampling from index ``start`` (deterministic).
-
-    Open3D's implementation (C++, ~50x faster than a numpy loop here); the indices are recovered by matching
-    the returned points, which are copies of input points.
-    """
-    import open3d as o3d
-
-    pts = np.ascontiguousarray(points, dtype=np.float64)
-    if n >= len(pts):
-        raise ValueError(f"farthest_point_sampling: {n} samples asked from {len(pts)} points")
-    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-    picked = np.asarray(cloud.farthest_point_down_sample(int(n), int(start)).points)
-    _, idx = cKDTree(pts).query(picked, k=1)
-    return idx.astype(np.int64)
+# Only contact_net/core/hands.py still calls this name (that file is being moved to contact_description by
+# another change, which drops the call); every other caller uses contact_geometry.sampling. Delete with that move.
+farthest_point_sampling = farthest_point_indices
 
 
 def sample_surface(mesh, rng: np.random.Generator, n_points: int = N_POINTS, config: SensorConfig = SensorConfig(),
@@ -144,7 +134,7 @@ def sample_surface(mesh, rng: np.random.Generator, n_points: int = N_POINTS, con
     hit = tri >= 0
     pts = origins[hit] + dirs[hit] * t_hit[hit, None]
     normals = scene.face_normals[tri[hit]]
-    # Distinct hits only (FPS indices are recovered by nearest neighbour), then a random 8x-denser subset: FPS is
+    # Distinct hits only (a repeated hit adds nothing), then a random 8x-denser subset: FPS is
     # O(n·N) and all ~50k hits would make it the slowest step.
     pts, keep = np.unique(np.round(pts, 7), axis=0, return_index=True)
     normals = normals[keep]
@@ -153,7 +143,7 @@ def sample_surface(mesh, rng: np.random.Generator, n_points: int = N_POINTS, con
     if len(pts) > 8 * n_points:
         sub = np.sort(rng.choice(len(pts), 8 * n_points, replace=False))
         pts, normals = pts[sub], normals[sub]
-    idx = farthest_point_sampling(pts, n_points, start=int(rng.integers(len(pts))))
+    idx = farthest_point_indices(pts, n_points, start=int(rng.integers(len(pts))))
     return pts[idx].astype(np.float32), normals[idx].astype(np.float32)
 
 

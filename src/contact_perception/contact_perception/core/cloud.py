@@ -40,6 +40,7 @@ import numpy as np
 
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError
+from contact_geometry.sampling import farthest_point_indices
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -315,23 +316,9 @@ def farthest_point_sample(points: np.ndarray, num: int, rng: np.random.Generator
     if n <= num:
         extra = rng.integers(0, n, size=num - n) if num > n else np.empty(0, dtype=np.int64)
         return np.concatenate([np.arange(n), extra]).astype(np.int64)
-    return _fps(np.asarray(points, dtype=np.float64), num)
-
-
-def _fps(points: np.ndarray, num: int) -> np.ndarray:
-    import open3d as o3d
-
-    start = int(np.argmax(((points - points.mean(axis=0)) ** 2).sum(axis=1)))
-    # Open3D starts at index 0 and returns points, not indices: put the start first and tag every point with
-    # its index in a spare channel (colours) so the selection can be read back exactly.
-    order = np.arange(len(points))
-    order[[0, start]] = order[[start, 0]]
-    pc = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(points[order]))
-    tags = np.zeros((len(points), 3))
-    tags[:, 0] = order
-    pc.colors = o3d.utility.Vector3dVector(tags)
-    sampled = pc.farthest_point_down_sample(num)
-    return np.rint(np.asarray(sampled.colors)[:, 0]).astype(np.int64)
+    pts = np.asarray(points, dtype=np.float64)
+    start = int(np.argmax(((pts - pts.mean(axis=0)) ** 2).sum(axis=1)))
+    return farthest_point_indices(pts, num, start=start)
 
 
 def _cross3(a, b) -> np.ndarray:

@@ -29,6 +29,8 @@ import numpy as np
 import torch
 from torch import Tensor, nn
 
+from contact_geometry.sampling import farthest_point_indices
+
 # ---------------------------------------------------------------------------------------------------------------
 # geometry
 # ---------------------------------------------------------------------------------------------------------------
@@ -43,7 +45,7 @@ def square_distance(a: Tensor, b: Tensor) -> Tensor:
 def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     """Indices ``(B, npoint)`` of farthest-point samples of ``xyz (B, N, 3)``, starting at point 0.
 
-    On the CPU the loop is compiled (:func:`~contact_net.core.network.kernels.farthest_point_indices`, about
+    On the CPU the loop is compiled (:func:`contact_geometry.sampling.farthest_point_indices`, float32, about
     1.4 ms for 512 of 2048 points); on other devices it runs in torch on the device (:func:`_fps_torch`, the same
     samples).
     """
@@ -51,8 +53,6 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     if npoint > n:
         raise ValueError(f"farthest_point_sample: {npoint} samples from {n} points")
     if xyz.device.type == "cpu":
-        from contact_net.core.network.kernels import farthest_point_indices
-
         pts = np.ascontiguousarray(xyz.detach().float().numpy())
         return torch.from_numpy(farthest_point_indices(pts, npoint))
     return _fps_torch(xyz, npoint)

@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from contact_geometry.sampling import farthest_point_indices
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, Example
 from contact_net.core.record import Record
@@ -45,7 +46,7 @@ def sample_surface(vertices: np.ndarray, faces: np.ndarray, n: int, seed: int) -
     u[flip], v[flip] = 1.0 - u[flip], 1.0 - v[flip]
     bary = np.column_stack([1.0 - u - v, u, v])
     candidates = np.einsum("nk,nkd->nd", bary, tri[face])
-    keep = fps(candidates, n)
+    keep = farthest_point_indices(candidates, n)
     return SurfaceSample(face[keep], bary[keep])
 
 
@@ -59,10 +60,6 @@ def contact_maps(points: np.ndarray, normals: np.ndarray, contacts: np.ndarray,
     graph = surface.knn_graph(points, normals)
     kernels = surface.contact_kernels(graph, np.asarray(contacts, dtype=np.int64), surface.heatmap_sigma(points))
     return surface.heatmap_from_kernels(kernels, n), surface.forcemap_from_kernels(kernels, forces, n)
-
-
-def fps(points: np.ndarray, n: int) -> np.ndarray:
-    return surface.farthest_point_sampling(points, n)
 
 
 def vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:

@@ -12,6 +12,7 @@ from typing import Any
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from contact_geometry.sampling import farthest_point_indices
 from contact_net.core.example import N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
 from contact_net.core.synthesis.deformable.common import (
@@ -24,7 +25,7 @@ from contact_net.core.synthesis.deformable.common import (
     seed_of,
     unit,
 )
-from contact_net.core.synthesis.deformable.derivation import build_example, fps
+from contact_net.core.synthesis.deformable.derivation import build_example
 from contact_net.core.synthesis.deformable.simulation import (
     TIMESTEP_S,
     Rejected,
@@ -90,7 +91,7 @@ def rope_geometry(recipe_json: str) -> RopeGeometry:
     direction = unit(r * ring + np.column_stack([np.zeros((m, 2)), zs - centre[:, 2]]))
     local = centre + r * direction
     straight = local + np.column_stack([np.zeros((m, 2)), (seg - (n - 1) / 2) * pitch])  # the straight rope
-    keep = fps(straight, N_POINTS)
+    keep = farthest_point_indices(straight, N_POINTS)
     return RopeGeometry(seg[keep], local[keep], direction[keep])
 
 
