@@ -106,21 +106,3 @@ def test_geometric_baseline_pushes_and_holds_antipodally():
     query = ContactQuery(pts, nrm, "any", motion=motion, physics=np.array([0.5] + [np.nan] * 5))
     residual, contacts = baseline_residual(query, max_contacts=4)
     assert residual < 1e-4 and len(contacts) == 4
-
-
-@pytest.mark.filterwarnings("ignore:invalid value encountered in divide:RuntimeWarning")  # trimesh on a flat hull
-def test_hull_mass_properties_match_the_example_module():
-    import trimesh
-
-    from contact_net.core.example import hull_inertia
-    from contact_net.core.network.predictor import _hull_centroid_inertia
-
-    rng = np.random.default_rng(3)
-    pts, _ = box_cloud(np.array([0.05, 0.03, 0.02]), 2048, rng)
-    pts = pts.astype(np.float64) @ np.linalg.qr(rng.normal(size=(3, 3)))[0] + [0.3, -0.2, 0.1]
-    centre, inertia = _hull_centroid_inertia(pts)
-    assert np.allclose(centre, trimesh.convex.convex_hull(pts).center_mass, atol=1e-12)
-    assert np.allclose(inertia, hull_inertia(pts - centre), rtol=1e-9, atol=1e-15)
-    flat = np.c_[rng.uniform(size=(100, 2)), np.zeros(100)]
-    centre, inertia = _hull_centroid_inertia(flat)
-    assert np.allclose(inertia, hull_inertia(flat - centre), atol=1e-12)

@@ -8,7 +8,8 @@ import dataclasses
 import numpy as np
 import pytest
 
-from contact_net.core.example import fit_rigid_transform, hull_inertia, rigid_motion
+from contact_geometry.mass import hull_inertia
+from contact_net.core.example import MASS, fit_rigid_transform, rigid_motion
 from contact_net.core.synthesis import rigid
 from contact_net.core.synthesis.validate import DEFAULT_THRESHOLD, RigidValidator, validate
 
@@ -73,7 +74,7 @@ def test_pybullet_matches_newton_euler_for_a_known_push():
     # A push through the centre of mass translates; an off-centre push also turns the body about I^-1 τ.
     rng = np.random.default_rng(0)
     points = rng.uniform(-1, 1, size=(2048, 3)) * [0.1, 0.04, 0.02]
-    inertia = hull_inertia(points)
+    inertia = hull_inertia(points, MASS)
     with RigidValidator(points, inertia) as validator:
         rotvec, t = validator.simulate(np.zeros((1, 3)), np.array([[1.0, 0.0, 0.0]]))
         assert np.linalg.norm(rotvec) < 1e-9 and t[0] > 0 and abs(t[1]) < 1e-12

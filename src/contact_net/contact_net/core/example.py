@@ -22,6 +22,8 @@ from dataclasses import dataclass, field, fields
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from contact_geometry.mass import hull_inertia
+
 N_POINTS = 2048
 MAX_CONTACTS = 4
 OBJECT_TYPES = ("rigid", "articulated", "cloth", "rope", "plasticine")
@@ -98,29 +100,6 @@ class Example:
 
 
 # ---- the rigid dynamics model --------------------------------------------------------------------
-
-
-def hull_inertia(points: np.ndarray, mass: float = MASS) -> np.ndarray:
-    """Inertia (3x3, about the object-frame origin) of the uniform convex hull of ``points``, scaled to ``mass``.
-
-    Falls back to the inertia of the points as equal point masses when the hull is degenerate (flat clouds).
-    """
-    import trimesh
-
-    pts = np.asarray(points, dtype=np.float64)
-    try:
-        hull = trimesh.convex.convex_hull(pts)
-        if hull.volume > 1e-12:
-            hull.density = mass / hull.volume
-            # trimesh's moment_inertia is about the hull's centre of mass: move it to the frame origin.
-            c = hull.center_mass
-            return hull.moment_inertia + mass * (np.dot(c, c) * np.eye(3) - np.outer(c, c))
-    except Exception:  # noqa: BLE001 - qhull errors on degenerate input
-        pass
-    m = mass / len(pts)
-    r2 = np.einsum("ij,ij->i", pts, pts)
-    inertia = m * (r2.sum() * np.eye(3) - pts.T @ pts)
-    return inertia + 1e-9 * np.eye(3)
 
 
 def rigid_motion(points: np.ndarray, wrench: np.ndarray, inertia: np.ndarray, max_displacement: float,

@@ -26,7 +26,6 @@ __all__ = [
     "cached_file",
     "connected_components",
     "grid_sheet",
-    "mass_properties",
     "point_in_polygon",
     "prism",
     "revolve",
@@ -193,24 +192,6 @@ def prism(outline: Sequence[Sequence[float]], z0: float, z1: float) -> Mesh:
         j = (i + 1) % n
         faces += [(i, j, n + j), (i, n + j, n + i)]
     return Mesh(np.vstack([bottom, top]), np.asarray(faces, dtype=np.int64))
-
-
-def mass_properties(mesh: Mesh) -> tuple[float, np.ndarray, np.ndarray]:
-    """Volume, centroid and the inertia tensor about the centroid per unit density of a closed mesh."""
-    v = mesh.vertices[mesh.faces]  # (M, 3, 3)
-    a, b, c = v[:, 0], v[:, 1], v[:, 2]
-    det = np.einsum("ij,ij->i", a, np.cross(b, c))  # 6 x signed volume of (origin, a, b, c)
-    volume = det.sum() / 6.0
-    if volume <= 0:
-        raise ValueError("mesh has no positive volume (open, or faces point inward)")
-    centroid = (det[:, None] * (a + b + c)).sum(axis=0) / (24.0 * volume)
-    # Second moments of each tetrahedron (origin, a, b, c): det/120 * (sum x_i x_j^T + (sum x)(sum x)^T).
-    s = a + b + c
-    cov = np.einsum("i,ij,ik->jk", det, s, s) + sum(np.einsum("i,ij,ik->jk", det, x, x) for x in (a, b, c))
-    cov /= 120.0
-    cov -= volume * np.outer(centroid, centroid)
-    inertia = np.trace(cov) * np.eye(3) - cov
-    return float(volume), centroid, inertia
 
 
 # ---------------------------------------------------------------------------------------------------------------

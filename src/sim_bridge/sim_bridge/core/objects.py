@@ -40,8 +40,9 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from contact_geometry.mass import mesh_mass_properties
 from contact_geometry.rotations import rpy_to_matrix
-from sim_bridge.core.meshes import Mesh, cached_file, mass_properties, prism, revolve, tube
+from sim_bridge.core.meshes import Mesh, cached_file, prism, revolve, tube
 
 RGBA = tuple[float, float, float, float]
 
@@ -116,7 +117,7 @@ class Shape:
             centre = np.zeros(3)
         else:
             assert self.mesh is not None
-            vol, centre, inertia = mass_properties(self.mesh)
+            vol, centre, inertia = mesh_mass_properties(self.mesh.vertices, self.mesh.faces)
         return vol, np.asarray(self.xyz) + R @ centre, R @ inertia @ R.T
 
 

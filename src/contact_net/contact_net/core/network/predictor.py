@@ -37,6 +37,7 @@ from pathlib import Path
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.mass import hull_centroid_inertia
 from contact_geometry.wrench import (
     ForceSolution,
     FrictionConeProgram,
@@ -493,42 +494,8 @@ def rigid_reference(points: np.ndarray, motion: np.ndarray,
     moving = np.ones(len(points), bool) if object_type == "rigid" else norms > 0.05 * norms.max()
     if moving.sum() < 4:
         moving = np.ones(len(points), bool)
-    centre, inertia = _hull_centroid_inertia(points[moving])
+    centre, inertia = hull_centroid_inertia(points[moving], MASS)
     return centre, inertia, moving
-
-
-def _hull_centroid_inertia(points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Centre of mass and inertia about it of the uniform convex hull of ``points`` with the module's unit mass
-    (what :func:`~contact_net.core.example.hull_inertia` computes through trimesh, in a quarter of the time):
-    tetrahedra from an interior point to each outward-oriented hull facet. Flat clouds fall back to
-    :func:`~contact_net.core.example.hull_inertia`'s point-mass model about the mean."""
-    from scipy.spatial import ConvexHull, QhullError
-
-    pts = np.asarray(points, dtype=np.float64)
-    try:
-        hull = ConvexHull(pts)
-    except (QhullError, ValueError):
-        hull = None
-    if hull is not None and hull.volume > 1e-12:
-        ref = pts[hull.vertices].mean(axis=0)
-        tri = pts[hull.simplices] - ref  # (F, 3 vertices, 3)
-        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-        flip = np.einsum("ij,ij->i", np.cross(b - a, c - a), hull.equations[:, :3]) < 0
-        b, c = np.where(flip[:, None], c, b), np.where(flip[:, None], b, c)
-        vol = np.einsum("ij,ij->i", a, np.cross(b, c)) / 6.0
-        total = float(vol.sum())
-        com = (vol[:, None] * (a + b + c)).sum(axis=0) / (4.0 * total)
-        s = a + b + c
-        second = np.einsum("f,fij->ij", vol / 20.0, np.einsum("fi,fj->fij", a, a) + np.einsum("fi,fj->fij", b, b)
-                           + np.einsum("fi,fj->fij", c, c) + np.einsum("fi,fj->fij", s, s))
-        density = MASS / total
-        inertia_ref = density * (np.trace(second) * np.eye(3) - second)
-        inertia = inertia_ref - MASS * (np.dot(com, com) * np.eye(3) - np.outer(com, com))
-        return com + ref, inertia
-    centre = pts.mean(axis=0)  # the same point-mass fallback as hull_inertia's
-    r = pts - centre
-    inertia = MASS / len(pts) * (np.einsum("ij,ij->", r, r) * np.eye(3) - r.T @ r) + 1e-9 * np.eye(3)
-    return centre, inertia
 
 
 def _scaled_wrench(wrench_c: np.ndarray, scale: float, centre: np.ndarray) -> np.ndarray:

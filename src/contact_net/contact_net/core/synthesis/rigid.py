@@ -50,8 +50,9 @@ import numpy as np
 from scipy import sparse
 from scipy.spatial.transform import Rotation
 
+from contact_geometry.mass import hull_inertia
 from contact_net.core import surface
-from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
+from contact_net.core.example import MASS, MAX_CONTACTS, N_POINTS, Example, physics_vector, rigid_motion
 from contact_net.core.hands import load_hand, require_trainable, solve_finger_ik
 from contact_net.core.record import GenResult, Record
 from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
@@ -147,7 +148,7 @@ def _object_model(recipe_json: str, scale: float, cloud_seed: int) -> ObjectMode
 
         tree = cKDTree(points.astype(np.float64))
         spacing = float(np.median(tree.query(points, k=2)[0][:, 1]))
-        inertia = hull_inertia(points.astype(np.float64))
+        inertia = hull_inertia(points, MASS)
     return ObjectModel(recipe, scale, cloud_seed, mesh, scene, points, normals, region_id, adjacency, graph,
                        surface.heatmap_sigma(points), inertia, spacing, np.asarray(mesh.bounds), tree)
 

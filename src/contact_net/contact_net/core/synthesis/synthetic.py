@@ -11,7 +11,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from contact_net.core.example import MAX_CONTACTS, Example, hull_inertia, physics_vector, rigid_motion
+from contact_geometry.mass import hull_inertia
+from contact_net.core.example import MASS, MAX_CONTACTS, Example, physics_vector, rigid_motion
 
 _AXES = np.eye(3)
 
@@ -62,7 +63,7 @@ def box_example(seed: int, n: int = 2048, hand: str = "test_hand", max_displacem
     force_sum = forces.sum(0)
     torque = np.cross(points[contacts].astype(np.float64), forces).sum(0)
     wrench = np.concatenate([force_sum, torque])
-    motion = rigid_motion(points, wrench, hull_inertia(points), max_displacement)
+    motion = rigid_motion(points, wrench, hull_inertia(points, MASS), max_displacement)
     sigma = 2.0 * float(half.max()) / 6.0
     per_contact = np.exp(-0.5 * (np.linalg.norm(points[:, None] - points[contacts][None], axis=-1) / sigma) ** 2)
     contact_indices = np.full(MAX_CONTACTS, -1, np.int32)

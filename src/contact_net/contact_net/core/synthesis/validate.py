@@ -1,7 +1,7 @@
 """Physical validation of rigid examples in pybullet.
 
 The object is a free body in a DIRECT pybullet client without gravity: mass ``example.MASS`` (1 kg) and the
-inertia of the uniform convex hull of the cloud (:func:`contact_net.core.example.hull_inertia`, about the
+inertia of the uniform convex hull of the cloud (:func:`contact_geometry.mass.hull_inertia`, about the
 object-frame origin, the centre of mass). The labelled contact forces are applied at the labelled contact
 points for a few short steps from rest, and the resulting displacement field of the cloud is compared with
 the labelled motion: ``agreement`` is the cosine similarity between the simulated field and the first-order
@@ -25,7 +25,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial.transform import Rotation
 
-from contact_net.core.example import MASS, Example, fit_rigid_transform, hull_inertia
+from contact_geometry.mass import hull_inertia
+from contact_net.core.example import MASS, Example, fit_rigid_transform
 
 DEFAULT_THRESHOLD = 0.95
 
@@ -129,6 +130,6 @@ def validate(example: Example, threshold: float = DEFAULT_THRESHOLD,
     valid = example.contact_indices >= 0
     if not np.any(valid):
         raise ValueError("validate: the example has no contacts")
-    with RigidValidator(example.points, hull_inertia(example.points), config=config) as validator:
+    with RigidValidator(example.points, hull_inertia(example.points, MASS), config=config) as validator:
         return validator.check(example.points[example.contact_indices[valid]], example.contact_forces[valid],
                                example.motion, threshold)
