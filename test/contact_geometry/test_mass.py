@@ -43,7 +43,7 @@ def test_hull_of_a_box_has_the_analytic_inertia(size: np.ndarray, seed: int, mas
     assert np.allclose(centroid, t, atol=1e-9 * max(1.0, np.abs(t).max()))
     expected = r @ box_inertia(size, mass) @ r.T
     centre, inertia = hull_centroid_inertia(pts, mass)
-    assert np.allclose(inertia, expected, rtol=1e-7, atol=1e-12 * mass)
+    assert np.allclose(centre, centroid) and np.allclose(inertia, expected, rtol=1e-7, atol=1e-12 * mass)
     assert np.allclose(per_density * mass / volume, expected, rtol=1e-7, atol=1e-12 * mass)
     about_origin = hull_inertia(pts, mass)
     assert np.allclose(about_origin, parallel_axis(expected, mass, t), rtol=1e-7, atol=1e-12 * mass)

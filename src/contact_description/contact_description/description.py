@@ -41,7 +41,6 @@ import dataclasses
 import hashlib
 import math
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
@@ -50,6 +49,7 @@ import yaml
 
 from contact_description import assembly
 from contact_description.paths import available_parts, config_path
+from contact_geometry import io as geometry_io
 
 CACHE_ENV = "CONTACT_DESCRIPTION_CACHE"
 
@@ -289,14 +289,9 @@ def _validate(robot: RobotDescription, element: ET.Element) -> None:
 # ------------------------------------------------------------------------------------------------ writing
 
 def cache_dir(override: str | os.PathLike | None = None) -> Path:
-    """Where generated URDFs go: ``override``, ``$CONTACT_DESCRIPTION_CACHE``, ``$XDG_CACHE_HOME`` or
+    """Where generated URDFs go: ``override``, else ``$CONTACT_DESCRIPTION_CACHE``, else ``$XDG_CACHE_HOME`` or
     ``~/.cache``, + ``contact_description``."""
-    if override is not None:
-        return Path(override)
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "contact_description"
+    return Path(override) if override is not None else geometry_io.cache_dir("contact_description", env=CACHE_ENV)
 
 
 def _write_cached(name: str, xml: str, override: str | os.PathLike | None) -> Path:
@@ -305,19 +300,8 @@ def _write_cached(name: str, xml: str, override: str | os.PathLike | None) -> Pa
     # Content-addressed: concurrent processes never see a half-written file or one of another version.
     path = folder / f"{name}-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
     if not path.is_file() or path.read_text() != xml:
-        _atomic_write(path, xml)
+        geometry_io.atomic_write(path, xml)
     return path
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_urdf(robot: RobotDescription, out_path: str | os.PathLike, relative_meshes: bool = False) -> Path:
@@ -329,5 +313,5 @@ def write_urdf(robot: RobotDescription, out_path: str | os.PathLike, relative_me
     if relative_meshes:
         element = assembly.relativize_meshes(assembly.from_xml(xml), out_path.parent)
         xml = "<?xml version='1.0' encoding='utf-8'?>\n" + ET.tostring(element, encoding="unicode") + "\n"
-    _atomic_write(out_path, xml)
+    geometry_io.atomic_write(out_path, xml)
     return out_path

@@ -11,13 +11,13 @@ Conventions: metres; triangles counter-clockwise seen from outside (outward norm
 
 from __future__ import annotations
 
-import hashlib
-import os
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
+
+from contact_geometry import io
 
 __all__ = [
     "Mesh",
@@ -82,26 +82,17 @@ class TetMesh:
 # ---------------------------------------------------------------------------------------------------------------
 
 
+CACHE_ENV = "CONTACT_SIM_CACHE"
+
+
 def cache_dir() -> Path:
     """``$CONTACT_SIM_CACHE``, else ``$XDG_CACHE_HOME/contact_manipulation/sim_assets`` (``~/.cache`` by default)."""
-    explicit = os.environ.get("CONTACT_SIM_CACHE")
-    if explicit:
-        return Path(explicit)
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "contact_manipulation" / "sim_assets"
+    return io.cache_dir("contact_manipulation/sim_assets", env=CACHE_ENV)
 
 
 def cached_file(text: str, stem: str, suffix: str, directory: Path | None = None) -> Path:
-    """Write ``text`` to ``<dir>/<stem>_<hash><suffix>`` unless that file exists; return its path."""
-    directory = Path(directory) if directory is not None else cache_dir()
-    data = text.encode()
-    path = directory / f"{stem}_{hashlib.sha1(data).hexdigest()[:16]}{suffix}"
-    if not path.exists():
-        directory.mkdir(parents=True, exist_ok=True)
-        tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-        tmp.write_bytes(data)
-        os.replace(tmp, path)  # atomic: a concurrent reader sees all of the file or none
-    return path
+    """``text`` written once to ``<dir>/<stem>_<hash><suffix>`` (default dir: :func:`cache_dir`); its path."""
+    return io.content_addressed_file(directory if directory is not None else cache_dir(), text, suffix, stem)
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -44,18 +44,17 @@ import hashlib
 import io
 import json
 import os
-import tempfile
 from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from contact_geometry.io import atomic_write
 from contact_net.core.record import Record
 
 FORMAT = "contact_net.dataset"
 FORMAT_VERSION = 1
-CACHE_ENV = "CONTACT_NET_CACHE"
 SHARD_DIR = "shards"
 MANIFEST = "manifest.json"
 _META_KEY = "contact_net"
@@ -63,13 +62,6 @@ _META_KEY = "contact_net"
 
 class FormatError(ValueError):
     """A dataset directory or shard that does not follow this format."""
-
-
-def cache_dir() -> Path:
-    """``$CONTACT_NET_CACHE``, else ``$XDG_CACHE_HOME/contact_net``, else ``~/.cache/contact_net``."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "contact_net"
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -161,26 +153,6 @@ def _gzip_bytes(text: str) -> bytes:
     with gzip.GzipFile(filename="", mode="wb", fileobj=buf, mtime=0, compresslevel=6) as f:
         f.write(text.encode())
     return buf.getvalue()
-
-
-def _umask() -> int:
-    mask = os.umask(0)
-    os.umask(mask)
-    return mask
-
-
-def atomic_write(path: Path, data: bytes) -> None:
-    """Write through a temporary file and a rename: readers (other workers) never see half a file."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.chmod(tmp, 0o666 & ~_umask())  # mkstemp makes 0600 files; a dataset is meant to be shared
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def sha256_file(path: Path) -> str:

@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_geometry.io import atomic_write
 from contact_net.core.example import Example
 from contact_net.core.record import Record
 from contact_net.core.synthesis.dataset_format import (
@@ -27,12 +28,11 @@ from contact_net.core.synthesis.dataset_format import (
     FormatError,
     PackedArrays,
     Shard,
-    atomic_write,
-    cache_dir,
     pack,
     safetensors_bytes,
 )
 from contact_net.core.synthesis.generators import derive_record, derive_version
+from contact_net.core.synthesis.objects import cache_dir
 
 _EXAMPLE_STRINGS = ("object_type", "hand", "source")
 

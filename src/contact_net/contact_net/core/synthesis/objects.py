@@ -22,14 +22,16 @@ import functools
 import hashlib
 import json
 import os
-import tempfile
 from collections.abc import Callable
 from dataclasses import dataclass
+from io import BytesIO
 from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+
+from contact_geometry import io as geometry_io
 
 CACHE_ENV = "CONTACT_NET_CACHE"
 SCALE_RANGE_M = (0.05, 0.4)  # longest bounding-box edge, metres
@@ -475,23 +477,9 @@ def normalise_mesh(mesh, scale: float, name: str = "mesh"):
 
 
 def cache_dir() -> Path:
-    """``$CONTACT_NET_CACHE``, else ``$XDG_CACHE_HOME/contact_net``, else ``~/.cache/contact_net``."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "contact_net"
-
-
-def atomic_save_npz(path: Path, **arrays: np.ndarray) -> None:
-    """Write an .npz through a temporary file and a rename (concurrent workers never read half a file)."""
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npz")
-    os.close(fd)
-    try:
-        np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    """contact_net's cache: ``$CONTACT_NET_CACHE``, else ``$XDG_CACHE_HOME/contact_net``, else
+    ``~/.cache/contact_net``."""
+    return geometry_io.cache_dir("contact_net", env=CACHE_ENV)
 
 
 def collision_parts(mesh, key: str | None = None, threshold: float = 0.05, max_hulls: int = 32,
@@ -521,7 +509,9 @@ def collision_parts(mesh, key: str | None = None, threshold: float = 0.05, max_h
     arrays: dict[str, np.ndarray] = {"count": np.array(len(meshes))}
     for i, m in enumerate(meshes):
         arrays[f"v{i}"], arrays[f"f{i}"] = np.asarray(m.vertices), np.asarray(m.faces)
-    atomic_save_npz(path, **arrays)
+    buf = BytesIO()
+    np.savez(buf, **arrays)
+    geometry_io.atomic_write(path, buf.getvalue())
     return meshes
 
 

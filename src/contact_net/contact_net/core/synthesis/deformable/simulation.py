@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import math
 import os
 import sys
@@ -12,8 +11,9 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.synthesis.dataset_format import atomic_write, cache_dir
+from contact_geometry.io import content_addressed_file
 from contact_net.core.synthesis.deformable.common import MIN_MOTION_M
+from contact_net.core.synthesis.objects import cache_dir
 
 TIMESTEP_S = 1.0 / 240.0
 
@@ -46,11 +46,7 @@ def quiet_stdout() -> Iterator[None]:
 
 def cached_mesh_file(text: str, suffix: str) -> Path:
     """Write ``text`` to a content-addressed file under the cache (pybullet caches meshes by file name)."""
-    data = text.encode()
-    path = cache_dir() / "soft_meshes" / f"{hashlib.sha1(data).hexdigest()[:16]}{suffix}"
-    if not path.exists():
-        atomic_write(path, data)
-    return path
+    return content_addressed_file(cache_dir() / "soft_meshes", text, suffix)
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:
