@@ -22,6 +22,7 @@
   <exec_depend>contact_description</exec_depend>
   <exec_depend>action_msgs</exec_depend>
   <exec_depend>dynamixel_sdk</exec_depend>
+  <exec_depend>contact_geometry</exec_depend>
   <!-- Not declared: flexivrdk (Flexiv's RDK, for backend:=flexiv_rdk), installed by hand where Flexiv ships it;
        driver_node says so when it is missing. -->
 

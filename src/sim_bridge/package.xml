@@ -20,7 +20,6 @@
   <exec_depend>tf2_msgs</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>std_srvs</exec_depend>
-  <exec_depend>python3-yaml</exec_depend>
   <exec_depend>contact_geometry</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pybullet -->
 

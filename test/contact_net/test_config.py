@@ -34,7 +34,7 @@ def test_paper_preset_has_the_original_sizes():
 
 
 def test_bad_values_are_rejected(tmp_path):
-    with pytest.raises(ValueError, match="unknown NetConfig"):
+    with pytest.raises(ValueError, match="NetConfig: unknown key 'nope'"):
         NetConfig.from_dict({"nope": 1})
     with pytest.raises(ValueError, match="motion_normalisation"):
         NetConfig(motion_normalisation="x")

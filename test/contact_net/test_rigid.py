@@ -159,7 +159,7 @@ def test_evaluation_objects_and_the_allegro_hand_are_refused():
         rigid.generate(task("allegro_hand"))
     with pytest.raises(ValueError, match="not 'rigid'"):
         rigid.generate(task("leap_hand") | {"kind": "cloth"})
-    with pytest.raises(KeyError, match="unknown rigid generation settings"):
+    with pytest.raises(ValueError, match="rigid generation settings: unknown key 'mu'"):
         rigid.generate(task("leap_hand") | {"config": {"mu": 3}})
 
 

@@ -233,7 +233,8 @@ def test_config_limits_are_the_urdf_limits(config):
 @pytest.mark.parametrize("change, message", [
     ({"joints": {"0": {"id": 0, "lower_rad": -1, "upper_rad": 1}, "1": {"id": 0, "lower_rad": -1, "upper_rad": 1}}},
      "duplicate motor ids"),
-    ({"joints": {"0": {"id": 0, "lower_rad": -1, "upper_rad": 1, "curent_limit_mA": 5}}}, "unknown keys"),
+    ({"joints": {"0": {"id": 0, "lower_rad": -1, "upper_rad": 1, "curent_limit_mA": 5}}},
+     "joints.0: unknown key 'curent_limit_mA' \\(did you mean 'current_limit_mA'\\?\\)"),
     ({"joints": {"0": {"id": 0, "lower_rad": -1, "upper_rad": 4}}}, "outside one turn"),
     ({"joints": {"0": {"id": 0, "upper_rad": 1}}}, "missing"),
     ({"joints": {"0": {"id": 0, "lower_rad": -1, "upper_rad": 1, "goal_current_mA": 900}}}, "goal_current_mA"),

@@ -48,7 +48,6 @@ supervisor and the command line return them.
 
 from __future__ import annotations
 
-import difflib
 import os
 import re
 import shlex
@@ -61,8 +60,8 @@ from typing import Any
 
 import yaml
 
-from contact_common import yaml_strict
 from contact_common.node import ros_arguments
+from contact_geometry.config import check_keys, load_yaml
 
 # Exit codes of contact_launch (the supervisor's and the command line's).
 EXIT_OK = 0
@@ -146,28 +145,6 @@ class GraphSpec:
 
 
 # --------------------------------------------------------------------------- loading
-
-
-def _read_yaml(path: Path, what: str) -> Any:
-    try:
-        text = path.read_text()
-    except FileNotFoundError:
-        raise GraphError(f"{path}: no such {what}") from None
-    except OSError as exc:
-        raise GraphError(f"{path}: cannot read {what}: {exc.strerror}") from None
-    try:
-        return yaml_strict.load(text)
-    except yaml.YAMLError as exc:
-        detail = " ".join(str(exc).split())
-        raise GraphError(f"{path}: not a valid YAML {what}: {detail}") from None
-
-
-def _unknown_keys(data: Mapping, allowed: Sequence[str], where: str) -> None:
-    for key in data:
-        if key not in allowed:
-            hint = difflib.get_close_matches(str(key), allowed, n=1)
-            suggestion = f" (did you mean {hint[0]!r}?)" if hint else ""
-            raise GraphError(f"{where}: unknown key {key!r}{suggestion}; allowed: {', '.join(allowed)}")
 
 
 def _string_map(value: Any, where: str, key: str) -> dict[str, str]:
@@ -314,7 +291,7 @@ def _node_params_file(entry: Mapping, graph_dir: Path, where: str) -> Path | Non
     params_file = (graph_dir / raw).resolve()
     if not params_file.is_file():
         raise GraphError(f"{where}: params_file {raw!r} not found (looked for {params_file})")
-    content = _read_yaml(params_file, "params file")
+    content = load_yaml(params_file, "params file", error=GraphError)
     if not isinstance(content, Mapping):
         raise GraphError(
             f"{where}: params_file {raw!r} must hold a mapping of node names to "
@@ -341,7 +318,7 @@ def _load_node(
 ) -> NodeSpec:
     """One validated ``nodes[index]`` entry; the checks run in the order of the graph file's keys."""
     where = _node_where(entry, index, where_file)
-    _unknown_keys(entry, NODE_KEYS, where)
+    check_keys(entry, NODE_KEYS, where, error=GraphError)
     name = _node_name(entry, where)
     executable, package = _node_program(entry, where)
     env = dict(graph_env)
@@ -392,10 +369,10 @@ def load_graph(
     path = Path(path)
     environ = os.environ if environ is None else environ
     where = str(path)
-    data = _read_yaml(path, "graph file")
+    data = load_yaml(path, "graph file", error=GraphError)
     if not isinstance(data, Mapping):
         raise GraphError(f"{where}: a graph file is a mapping with a 'nodes' list, got {type(data).__name__}")
-    _unknown_keys(data, GRAPH_KEYS, where)
+    check_keys(data, GRAPH_KEYS, where, error=GraphError)
     name = data.get("graph", path.name.removesuffix(".yaml").removesuffix(".yml"))
     if not isinstance(name, str) or not name:
         raise GraphError(f"{where}: 'graph' must be a non-empty string")

@@ -45,11 +45,10 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from contact_description import assembly
 from contact_description.paths import available_parts, config_path
 from contact_geometry import io as geometry_io
+from contact_geometry.config import load_yaml
 
 CACHE_ENV = "CONTACT_DESCRIPTION_CACHE"
 
@@ -127,7 +126,7 @@ class RobotDescription:
 def load_robot(name_or_yaml: str | os.PathLike, cache_dir: str | os.PathLike | None = None) -> RobotDescription:
     """The robot of ``config/robots/<name>.yaml`` (or of a YAML path), assembled, checked and cached."""
     source = config_path(name_or_yaml)
-    config = yaml.safe_load(source.read_text())
+    config = load_yaml(source, "robot file")
     if not isinstance(config, dict):
         raise ValueError(f"{source}: not a mapping")
     robot, mounts = build_urdf(config, source.parent)

@@ -34,6 +34,8 @@ from typing import Any, NamedTuple
 
 import dynamixel_sdk as dxl
 
+from contact_geometry.config import ConfigError, check_keys, from_dict, load_yaml
+
 log = logging.getLogger(__name__)
 
 TICKS_PER_REV = 4096
@@ -196,33 +198,29 @@ class HandConfig:
         raise KeyError(f"no joint {joint!r} in the hand config (joints: {list(self.joint_names)})")
 
     @classmethod
-    def from_dict(cls, data: Mapping[str, Any]) -> HandConfig:
+    def from_dict(cls, data: Mapping[str, Any], where: str = "hand config") -> HandConfig:
+        """The hand's settings, ``motor_defaults`` (any motor key) and ``joints`` (URDF joint name → motor keys,
+        over the defaults); every key checked, by :func:`contact_geometry.config.from_dict`."""
+        if not isinstance(data, Mapping):
+            raise ConfigError(f"{where}: must be a mapping, got {type(data).__name__}")
         data = dict(data)
-        defaults = dict(data.pop("motor_defaults", None) or {})
+        defaults = data.pop("motor_defaults", None) or {}
         joints = data.pop("joints", None)
-        if not joints:
-            raise ValueError("hand config: 'joints' (URDF joint name -> motor settings) is missing or empty")
-        hand_keys = {f.name for f in fields(cls)} - {"motors"}
-        motor_keys = {f.name for f in fields(MotorConfig)} - {"joint"}
-        _reject_unknown("hand config", data, hand_keys | {"motor_defaults", "joints"})
-        _reject_unknown("motor_defaults", defaults, motor_keys)
+        if not joints or not isinstance(joints, Mapping):
+            raise ConfigError(f"{where}: 'joints' (URDF joint name -> motor settings) is missing or empty")
+        motor_keys = [f.name for f in fields(MotorConfig) if f.name != "joint"]
+        check_keys(defaults, motor_keys, f"{where}: motor_defaults")
         motors = []
         for name, spec in joints.items():
-            spec = dict(spec or {})
-            _reject_unknown(f"joint {name!r}", spec, motor_keys)
-            merged = {**defaults, **spec}
-            missing = {"id", "lower_rad", "upper_rad"} - merged.keys()
-            if missing:
-                raise ValueError(f"joint {name!r}: missing {sorted(missing)}")
-            motors.append(MotorConfig(joint=str(name), **merged))
-        return cls(motors=tuple(motors), **data)
+            spec = spec or {}
+            check_keys(spec, motor_keys, f"{where}: joints.{name}")
+            motors.append(from_dict(MotorConfig, {**defaults, **spec}, f"{where}: joints.{name}",
+                                    given={"joint": str(name)}))
+        return from_dict(cls, data, where, given={"motors": tuple(motors)})
 
     @classmethod
     def from_yaml(cls, path: str | os.PathLike[str]) -> HandConfig:
-        import yaml
-
-        with open(path, encoding="utf-8") as f:
-            return cls.from_dict(yaml.safe_load(f) or {})
+        return cls.from_dict(load_yaml(path, "hand config") or {}, str(path))
 
 
 class _PortHandler(dxl.PortHandler):
@@ -236,12 +234,6 @@ class _PortHandler(dxl.PortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_timer_ms * 2.0 + 2.0
-
-
-def _reject_unknown(where: str, data: Mapping[str, Any], allowed: set[str]) -> None:
-    unknown = set(data) - allowed
-    if unknown:
-        raise ValueError(f"{where}: unknown keys {sorted(unknown)} (allowed: {sorted(allowed)})")
 
 
 class HandState(NamedTuple):

@@ -19,6 +19,7 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 
 from contact_common.node import NodeStartError
+from contact_geometry.config import parse_yaml
 from hand_controller.core.backend import FirstOrderJoints
 from hand_controller.core.trajectory import JointLimits
 from hand_controller.drivers.flexiv_backend import BackendUnavailable, FlexivArmBackend, RdkArm, import_flexivrdk
@@ -63,7 +64,7 @@ def yaml_mapping(text: str, what: str) -> dict[str, str]:
     if not text.strip():
         return {}
     try:
-        value = yaml.safe_load(text)
+        value = parse_yaml(text)
     except yaml.YAMLError as exc:
         raise NodeStartError(f"{what} is not valid YAML: {exc}") from None
     if not isinstance(value, dict):

@@ -9,22 +9,20 @@ a pybullet world is :mod:`sim_bridge.core.scene`.
 from __future__ import annotations
 
 import dataclasses
-import difflib
+import functools
 import glob
-import math
 import os
 import re
-import types
 import typing
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Literal
+from typing import Any
 
+from contact_geometry.config import check_keys, coerce, did_you_mean, from_dict
 from sim_bridge.core import deformables, objects
 
 _NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
-_FRACTION = re.compile(r"^\s*([0-9.eE+-]+)\s*/\s*([0-9.eE+-]+)\s*$")
 
 
 class SceneConfigError(ValueError):
@@ -174,83 +172,9 @@ def _fail(where: str, message: str) -> typing.NoReturn:
     raise SceneConfigError(f"{where}: {message}")
 
 
-def _check_keys(data: Mapping, allowed: Sequence[str], where: str) -> None:
-    for key in data:
-        if key not in allowed:
-            hint = difflib.get_close_matches(str(key), allowed, n=1)
-            suggestion = f" (did you mean {hint[0]!r}?)" if hint else ""
-            if not isinstance(key, str):  # YAML 1.1 reads on/off/yes/no as booleans
-                suggestion = " (a key that is not a string: quote it)"
-            _fail(where, f"unknown key {key!r}{suggestion}; allowed: {', '.join(allowed)}")
-
-
-def _coerce(value: Any, tp: Any, where: str) -> Any:
-    origin, args = typing.get_origin(tp), typing.get_args(tp)
-    if origin in (typing.Union, types.UnionType):
-        if value is None:
-            if type(None) in args:
-                return None
-            _fail(where, "must not be null")
-        (inner,) = [a for a in args if a is not type(None)]
-        return _coerce(value, inner, where)
-    if origin is Literal:
-        if value not in args:
-            _fail(where, f"must be one of {', '.join(repr(a) for a in args)}, got {value!r}")
-        return value
-    if tp is bool:
-        if not isinstance(value, bool):
-            _fail(where, f"must be true or false, got {value!r}")
-        return value
-    if tp is int:
-        if isinstance(value, bool) or not isinstance(value, int):
-            _fail(where, f"must be an integer, got {value!r}")
-        return value
-    if tp is float:
-        if isinstance(value, str) and (m := _FRACTION.match(value)):
-            try:
-                value = float(m.group(1)) / float(m.group(2))
-            except (ValueError, ZeroDivisionError):
-                _fail(where, f"must be a number, got {value!r}")
-        if isinstance(value, bool) or not isinstance(value, int | float) or not math.isfinite(value):
-            _fail(where, f"must be a finite number, got {value!r}")
-        return float(value)
-    if tp is str:
-        if not isinstance(value, str):
-            _fail(where, f"must be a string, got {value!r}")
-        return value
-    if origin is tuple:
-        if not isinstance(value, list | tuple):
-            _fail(where, f"must be a list, got {value!r}")
-        if len(args) == 2 and args[1] is Ellipsis:
-            return tuple(_coerce(v, args[0], f"{where}[{i}]") for i, v in enumerate(value))
-        if len(value) != len(args):
-            _fail(where, f"must be a list of {len(args)} values, got {len(value)}")
-        return tuple(_coerce(v, a, f"{where}[{i}]") for i, (v, a) in enumerate(zip(value, args)))
-    if dataclasses.is_dataclass(tp):
-        return _parse(tp, value, where)
-    raise TypeError(f"{where}: unsupported field type {tp!r}")  # a bug in a parameter dataclass
-
-
-def _parse(cls: type, data: Any, where: str, given: Mapping[str, Any] | None = None) -> Any:
-    """A dataclass from a mapping: every key checked and converted; ``given`` fields are not read from it."""
-    given = dict(given or {})
-    if data is None:
-        data = {}
-    if not isinstance(data, Mapping):
-        _fail(where, f"must be a mapping, got {type(data).__name__}")
-    hints = typing.get_type_hints(cls)
-    fields = [f for f in dataclasses.fields(cls) if f.init and f.name not in given]
-    _check_keys(data, [f.name for f in fields], where)
-    kwargs = given
-    for f in fields:
-        if f.name in data:
-            kwargs[f.name] = _coerce(data[f.name], hints[f.name], f"{where}.{f.name}")
-        elif f.default is dataclasses.MISSING and f.default_factory is dataclasses.MISSING:
-            _fail(where, f"missing key {f.name!r}")
-    try:
-        return cls(**kwargs)
-    except (TypeError, ValueError) as exc:
-        _fail(where, str(exc))
+_check_keys = functools.partial(check_keys, error=SceneConfigError)
+_coerce = functools.partial(coerce, error=SceneConfigError)
+_parse = functools.partial(from_dict, error=SceneConfigError)
 
 
 def _pybullet_data() -> Path:
@@ -288,9 +212,8 @@ def parse_object(entry: Any, where: str, base: Path | None, earlier: Sequence[st
     where = f"{where} ({name})"
     kind = _coerce(entry["type"], str, f"{where}.type")
     if kind not in OBJECT_TYPES:
-        hint = difflib.get_close_matches(kind, list(OBJECT_TYPES), n=1)
-        suggestion = f" (did you mean {hint[0]!r}?)" if hint else ""
-        _fail(f"{where}.type", f"unknown type {kind!r}{suggestion}; available: {', '.join(sorted(OBJECT_TYPES))}")
+        _fail(f"{where}.type", f"unknown type {kind!r}{did_you_mean(kind, list(OBJECT_TYPES))}; available: "
+              f"{', '.join(sorted(OBJECT_TYPES))}")
     params = _parse(OBJECT_TYPES[kind].params, entry.get("params"), f"{where}.params")
     if kind == "urdf":
         if not params.file:

@@ -5,9 +5,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-import yaml
-
-from contact_common import yaml_strict
+from contact_geometry.config import load_yaml
 from sim_bridge.core.scene_config import SceneConfig, SceneConfigError, parse_scene_config
 
 SCENE_PATH_ENV = "CONTACT_SCENE_PATH"
@@ -56,12 +54,5 @@ def load_scene_config(name_or_path: str | os.PathLike) -> SceneConfig:
         if text not in scenes:
             raise SceneNotFoundError(f"unknown scene {text!r}; available: {', '.join(sorted(scenes)) or 'none'}")
         path = scenes[text]
-    try:
-        data = yaml_strict.load(path.read_text())
-    except FileNotFoundError:
-        raise SceneNotFoundError(f"{path}: no such scene file") from None
-    except OSError as exc:
-        raise SceneConfigError(f"{path}: cannot read the scene file: {exc.strerror}") from None
-    except yaml.YAMLError as exc:
-        raise SceneConfigError(f"{path}: not valid YAML: {' '.join(str(exc).split())}") from None
+    data = load_yaml(path, "scene file", error=SceneConfigError, missing=SceneNotFoundError)
     return parse_scene_config(data, path)

@@ -15,9 +15,11 @@ sections); ``contact_net train --config`` takes a preset name or such a file.
 from __future__ import annotations
 
 import json
-from dataclasses import asdict, dataclass, field, fields, replace
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 from typing import Any
+
+from contact_geometry.config import ConfigError, from_dict, load_yaml
 
 PRESETS = ("paper", "compact")
 
@@ -99,18 +101,8 @@ class NetConfig:
         return _plain(asdict(self))
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> NetConfig:
-        data = dict(data)
-        _reject_unknown(cls, data)
-        for key in ("object_sa", "posterior_sa"):
-            if key in data:
-                data[key] = tuple(SetAbstractionConfig(int(d["npoint"]), float(d["radius"]), int(d["nsample"]),
-                                                       tuple(int(c) for c in d["mlp"])) for d in data[key])
-        if "object_fp" in data:
-            data["object_fp"] = tuple(tuple(int(c) for c in level) for level in data["object_fp"])
-        if "posterior_fc" in data:
-            data["posterior_fc"] = tuple(int(c) for c in data["posterior_fc"])
-        return cls(**data)
+    def from_dict(cls, data: dict[str, Any], where: str = "NetConfig") -> NetConfig:
+        return from_dict(cls, data, where)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -216,9 +208,8 @@ class TrainConfig:
         return asdict(self)
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> TrainConfig:
-        _reject_unknown(cls, data)
-        return cls(**data)
+    def from_dict(cls, data: dict[str, Any], where: str = "TrainConfig") -> TrainConfig:
+        return from_dict(cls, data, where)
 
     def to_json(self) -> str:
         return json.dumps(self.to_dict(), sort_keys=True)
@@ -252,11 +243,9 @@ class ExperimentConfig:
         return {"net": self.net.to_dict(), "train": self.train.to_dict()}
 
     @classmethod
-    def from_dict(cls, data: dict[str, Any]) -> ExperimentConfig:
-        unknown = set(data) - {"net", "train"}
-        if unknown:
-            raise ValueError(f"unknown config section(s) {sorted(unknown)}; expected net, train")
-        return cls(NetConfig.from_dict(data.get("net", {})), TrainConfig.from_dict(data.get("train", {})))
+    def from_dict(cls, data: dict[str, Any], where: str = "config") -> ExperimentConfig:
+        """``net:`` and ``train:`` sections; keys left out take the dataclass defaults."""
+        return from_dict(cls, data, where)
 
 
 def load_config(name_or_path: str | Path) -> ExperimentConfig:
@@ -266,15 +255,13 @@ def load_config(name_or_path: str | Path) -> ExperimentConfig:
     """
     if str(name_or_path) in PRESETS:
         return ExperimentConfig.preset(str(name_or_path))
-    import yaml
-
     path = Path(name_or_path)
     if not path.is_file():
         raise FileNotFoundError(f"config {str(path)!r} is neither a preset ({', '.join(PRESETS)}) nor a file")
-    data = yaml.safe_load(path.read_text()) or {}
+    data = load_yaml(path, "contact_net config") or {}
     if not isinstance(data, dict):
-        raise ValueError(f"{path}: expected a mapping with net: and train: sections")
-    return ExperimentConfig.from_dict(data)
+        raise ConfigError(f"{path}: expected a mapping with net: and train: sections")
+    return ExperimentConfig.from_dict(data, str(path))
 
 
 def save_config(config: ExperimentConfig, path: str | Path) -> None:
@@ -298,10 +285,3 @@ def _plain(value: Any) -> Any:
     if isinstance(value, list | tuple):
         return [_plain(v) for v in value]
     return value
-
-
-def _reject_unknown(cls: type, data: dict[str, Any]) -> None:
-    known = {f.name for f in fields(cls)}
-    unknown = set(data) - known
-    if unknown:
-        raise ValueError(f"unknown {cls.__name__} key(s) {sorted(unknown)}")

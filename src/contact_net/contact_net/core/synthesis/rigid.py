@@ -43,13 +43,14 @@ from __future__ import annotations
 
 import functools
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from scipy import sparse
 from scipy.spatial.transform import Rotation
 
+from contact_geometry.config import from_dict
 from contact_geometry.mass import hull_inertia
 from contact_net.core import surface
 from contact_net.core.example import MASS, MAX_CONTACTS, N_POINTS, Example, physics_vector, rigid_motion
@@ -85,12 +86,7 @@ class RigidConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> RigidConfig:
-        values = dict(values or {})
-        names = {f.name for f in fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise KeyError(f"unknown rigid generation settings {sorted(unknown)}; known: {sorted(names)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+        return from_dict(cls, values, "rigid generation settings")
 
 
 class _Rejected(Exception):
