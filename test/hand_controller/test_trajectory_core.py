@@ -12,6 +12,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from contact_common.errors import ContactError, error_code
+from contact_description import JointLimit, assembly, joint_limits, limit_array
 from hand_controller.core.backend import FirstOrderJoints
 from hand_controller.core.trajectory import (
     GOAL_TOLERANCE_VIOLATED,
@@ -19,8 +20,6 @@ from hand_controller.core.trajectory import (
     INVALID_JOINTS,
     PATH_TOLERANCE_VIOLATED,
     SUCCESSFUL,
-    JointLimit,
-    JointLimits,
     JointTolerance,
     ToleranceMonitor,
     Tolerances,
@@ -29,7 +28,6 @@ from hand_controller.core.trajectory import (
     TrajectorySampler,
     Watchdog,
     cap_efforts,
-    limits_from_urdf,
     resolve_tolerances,
     validate_trajectory,
 )
@@ -58,8 +56,8 @@ class Tol:
 
 
 @pytest.fixture(scope="module")
-def limits() -> JointLimits:
-    return limits_from_urdf(URDF)
+def limits() -> dict[str, JointLimit]:
+    return joint_limits(assembly.parse_urdf(URDF))
 
 
 def rejected(fjt_code: int, *fragments: str):
@@ -85,30 +83,12 @@ def rejected(fjt_code: int, *fragments: str):
 # ------------------------------------------------------------------------------------------------ limits
 
 
-def test_limits_from_urdf_reads_types_and_limits(limits):
+def test_the_description_limits_of_the_fixture_robot(limits):
+    """The trajectory checks take contact_description's limits (test/description tests the parser itself)."""
     assert list(limits) == ["arm_joint1", "arm_joint2", "arm_slide", "finger_a", "finger_b"]  # no fixed joint
-    assert limits["arm_joint1"] == JointLimit("arm_joint1", "revolute", -2.0, 2.0, 1.5, 40.0)
-    cont = limits["arm_joint2"]
-    assert cont.type == "continuous" and not cont.bounded
-    assert (cont.lower, cont.upper, cont.velocity) == (-math.inf, math.inf, 3.0)
-    assert limits["arm_slide"].type == "prismatic" and limits["arm_slide"].upper == 0.3
-    np.testing.assert_array_equal(limits.velocity(["finger_a", "unknown"]), [4.0, math.inf])
-
-
-def test_limits_from_urdf_text_and_defaults():
-    text = """<robot name="r"><link name="a"/><link name="b"/>
-      <joint name="j" type="revolute"><parent link="a"/><child link="b"/><limit upper="1.0" velocity="0"/></joint>
-      <joint name="f" type="floating"><parent link="a"/><child link="b"/></joint></robot>"""
-    limits = limits_from_urdf(text)
-    assert list(limits) == ["j"]
-    # URDF spec: a missing lower is 0; velocity 0 / missing effort mean "unknown", not "no motion".
-    assert limits["j"] == JointLimit("j", "revolute", 0.0, 1.0, math.inf, math.inf)
-    with pytest.raises(ValueError, match="not a URDF"):
-        limits_from_urdf("<sdf/>")
-
-
-def test_clip_positions(limits):
-    np.testing.assert_allclose(limits.clip_positions(ARM, [5.0, 100.0, -1.0]), [2.0, 100.0, 0.0])
+    assert limits["arm_joint1"] == JointLimit(-2.0, 2.0, 1.5, 40.0)
+    assert (limits["arm_joint2"].lower, limits["arm_joint2"].upper) == (-math.inf, math.inf)  # continuous
+    np.testing.assert_array_equal(limit_array(limits, ["finger_a", "unknown"], "velocity"), [4.0, math.inf])
 
 
 # ------------------------------------------------------------------------------------------------ validation

@@ -12,6 +12,8 @@ from contact_description.description import (
     Mount,
     RobotDescription,
     cache_dir,
+    joint_limits,
+    limit_array,
     load_robot,
     write_urdf,
 )
@@ -36,6 +38,8 @@ __all__ = [
     "cache_dir",
     "config_dirs",
     "config_path",
+    "joint_limits",
+    "limit_array",
     "load_robot",
     "models_dir",
     "package_dir",

@@ -42,8 +42,11 @@ import hashlib
 import math
 import os
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
+
+import numpy as np
 
 from contact_description import assembly
 from contact_description.paths import available_parts, config_path
@@ -225,8 +228,18 @@ def _provenances(config: dict[str, Any], base_dir: Path) -> list[str]:
     return seen
 
 
+def _limit_value(attrs: Mapping[str, str], key: str) -> float:
+    """A velocity/effort limit; missing, zero or negative mean "no limit" (URDFs write ``velocity="0"`` when the
+    value is unknown, and a zero limit would forbid all motion)."""
+    value = float(attrs.get(key, math.inf))
+    return value if value > 0.0 else math.inf
+
+
 def joint_limits(robot: ET.Element) -> dict[str, JointLimit]:
-    """Every movable joint's limits from its ``<limit>`` (continuous: unbounded position)."""
+    """Every movable joint's limits from its ``<limit>``, in URDF order. Continuous joints are unbounded in
+    position; a missing ``lower``/``upper`` is 0 (the URDF spec); see :func:`_limit_value` for velocity and
+    effort. ``ValueError`` for floating/planar joints, a revolute/prismatic joint without ``<limit>`` and
+    ``lower > upper``."""
     limits: dict[str, JointLimit] = {}
     for name, joint in assembly.joints(robot).items():
         kind = joint.get("type")
@@ -242,9 +255,20 @@ def joint_limits(robot: ET.Element) -> dict[str, JointLimit]:
             lower, upper = -math.inf, math.inf
         else:  # URDF's defaults for a missing lower/upper are 0
             lower, upper = float(attrs.get("lower", 0.0)), float(attrs.get("upper", 0.0))
-        limits[name] = JointLimit(lower, upper, float(attrs.get("velocity", math.inf)),
-                                  float(attrs.get("effort", math.inf)))
+        if lower > upper:
+            raise ValueError(f"joint {name}: lower limit {lower} > upper limit {upper}")
+        limits[name] = JointLimit(lower, upper, _limit_value(attrs, "velocity"), _limit_value(attrs, "effort"))
     return limits
+
+
+_UNLIMITED = {"lower": -math.inf, "upper": math.inf, "velocity": math.inf, "effort": math.inf}
+
+
+def limit_array(limits: Mapping[str, JointLimit], names: Sequence[str], attr: str) -> np.ndarray:
+    """One limit (``"lower"``, ``"upper"``, ``"velocity"`` or ``"effort"``) of each joint in ``names`` as a
+    float64 array; a joint without limits is unlimited (``∓inf``)."""
+    default = _UNLIMITED[attr]
+    return np.array([getattr(limits[n], attr) if n in limits else default for n in names], dtype=np.float64)
 
 
 def _validate(robot: RobotDescription, element: ET.Element) -> None:

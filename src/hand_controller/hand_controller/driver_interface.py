@@ -73,13 +73,13 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
 from contact_common.conversions import stamp_to_sec, to_stamp
 from contact_common.qos import LATCHED, RELIABLE
+from contact_description import JointLimit
 from hand_controller.core.backend import DriverBackend, FirstOrderJoints, JointStateSample
 from hand_controller.core.trajectory import (
     INVALID_GOAL,
     INVALID_JOINTS,
     OLD_HEADER_TIMESTAMP,
     SUCCESSFUL,
-    JointLimits,
     JointTolerance,
     MonitorStatus,
     ToleranceMonitor,
@@ -232,14 +232,14 @@ class DriverInterface:
         self,
         node: Any,
         groups: Mapping[str, Sequence[str]],
-        limits: JointLimits | None,
+        limits: Mapping[str, JointLimit] | None,
         backend: DriverBackend,
         config: DriverConfig | None = None,
     ):
         self._node = node
         self._backend = backend
         self._pass_through = callable(getattr(backend, "follow", None))
-        self._limits = limits if limits is not None else JointLimits([])
+        self._limits = dict(limits or {})
         self.config = config or DriverConfig()
         self._log = node.get_logger()
         self._lock = threading.RLock()

@@ -24,7 +24,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from hand_controller.core.trajectory import JointLimits
+from contact_description import JointLimit, limit_array
 
 
 @dataclass(frozen=True)
@@ -74,7 +74,7 @@ class FirstOrderJoints:
     def __init__(
         self,
         joint_names: Sequence[str],
-        limits: JointLimits | None = None,
+        limits: Mapping[str, JointLimit] | None = None,
         *,
         initial_positions: Mapping[str, float] | None = None,
         time_constant_s: float = 0.02,
@@ -86,10 +86,10 @@ class FirstOrderJoints:
             raise ValueError(f"time_constant_s must be >= 0, got {time_constant_s}")
         self.joint_names = tuple(joint_names)
         n = len(self.joint_names)
-        self._limits = limits if limits is not None else JointLimits([])
-        self._lower = self._limits.lower(self.joint_names)
-        self._upper = self._limits.upper(self.joint_names)
-        self._vmax = self._limits.velocity(self.joint_names)
+        self._limits = dict(limits or {})
+        self._lower = limit_array(self._limits, self.joint_names, "lower")
+        self._upper = limit_array(self._limits, self.joint_names, "upper")
+        self._vmax = limit_array(self._limits, self.joint_names, "velocity")
         initial = dict(initial_positions or {})
         unknown = set(initial) - set(self.joint_names)
         if unknown:

@@ -2,8 +2,8 @@
 
 Shared by every driver and by the simulator (through ``hand_controller.driver_interface``):
 
-- :class:`JointLimits` / :func:`limits_from_urdf`: per joint lower/upper/velocity/effort from a URDF's
-  ``<joint><limit>``; continuous joints are unbounded in position.
+- joint limits are the robot description's (:func:`contact_description.joint_limits`: a mapping joint name →
+  :class:`~contact_description.JointLimit`); a joint missing from it is unlimited.
 - :func:`validate_trajectory`: everything JTC (and a careful driver) refuses, raised as a
   :class:`TrajectoryError` that carries both this project's code (``TRAJECTORY_REJECTED``) and the
   ``FollowJointTrajectory`` result code (``INVALID_JOINTS`` / ``INVALID_GOAL``) with a message that
@@ -24,16 +24,15 @@ trajectory's joint names, which :func:`validate_trajectory` makes the controller
 from __future__ import annotations
 
 import math
-import os
 import time
-import xml.etree.ElementTree as ET
-from collections.abc import Callable, Iterable, Iterator, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_description import JointLimit
 
 # FollowJointTrajectory result codes (control_msgs/action/FollowJointTrajectory.action). Kept here so the
 # core needs neither rclpy nor control_msgs.
@@ -72,121 +71,6 @@ class TrajectoryError(ContactError):
 
     def __str__(self) -> str:
         return f"{self.fjt_code_name}: {self.message}"
-
-
-# ---------------------------------------------------------------------------------------------------------------
-# Joint limits
-# ---------------------------------------------------------------------------------------------------------------
-
-ACTUATED_TYPES = ("revolute", "continuous", "prismatic")
-
-
-@dataclass(frozen=True)
-class JointLimit:
-    """Limits of one joint. ``inf`` means "no limit" (continuous joints, or a URDF without the attribute)."""
-
-    name: str
-    type: str = "revolute"
-    lower: float = -math.inf
-    upper: float = math.inf
-    velocity: float = math.inf
-    effort: float = math.inf
-
-    @property
-    def bounded(self) -> bool:
-        return math.isfinite(self.lower) or math.isfinite(self.upper)
-
-
-class JointLimits(Mapping[str, JointLimit]):
-    """Limits by joint name, in the order they were given (URDF order for :func:`limits_from_urdf`)."""
-
-    def __init__(self, limits: Iterable[JointLimit]):
-        self._by_name: dict[str, JointLimit] = {}
-        for limit in limits:
-            if limit.name in self._by_name:
-                raise ValueError(f"joint {limit.name!r} has two limit entries")
-            if limit.lower > limit.upper:
-                raise ValueError(f"joint {limit.name!r}: lower limit {limit.lower} > upper limit {limit.upper}")
-            self._by_name[limit.name] = limit
-
-    def __getitem__(self, name: str) -> JointLimit:
-        return self._by_name[name]
-
-    def __iter__(self) -> Iterator[str]:
-        return iter(self._by_name)
-
-    def __len__(self) -> int:
-        return len(self._by_name)
-
-    def __repr__(self) -> str:
-        return f"JointLimits({list(self._by_name.values())!r})"
-
-    def _array(self, names: Sequence[str], attr: str, default: float) -> np.ndarray:
-        return np.array([getattr(self._by_name[n], attr) if n in self._by_name else default for n in names])
-
-    def lower(self, names: Sequence[str]) -> np.ndarray:
-        return self._array(names, "lower", -math.inf)
-
-    def upper(self, names: Sequence[str]) -> np.ndarray:
-        return self._array(names, "upper", math.inf)
-
-    def velocity(self, names: Sequence[str]) -> np.ndarray:
-        return self._array(names, "velocity", math.inf)
-
-    def effort(self, names: Sequence[str]) -> np.ndarray:
-        return self._array(names, "effort", math.inf)
-
-    def clip_positions(self, names: Sequence[str], positions: Sequence[float]) -> np.ndarray:
-        return np.clip(np.asarray(positions, dtype=float), self.lower(names), self.upper(names))
-
-
-def _limit_attr(element: ET.Element | None, attr: str, default: float, *, zero_is_unlimited: bool = False) -> float:
-    if element is None or element.get(attr) is None:
-        return default
-    value = float(element.get(attr))
-    if zero_is_unlimited and value <= 0.0:
-        # URDFs write velocity="0" / effort="0" when the value is unknown; a zero limit would forbid motion.
-        return math.inf
-    return value
-
-
-def limits_from_urdf(path_or_xml: str | os.PathLike) -> JointLimits:
-    """Joint limits of every actuated joint (revolute, continuous, prismatic) of a URDF.
-
-    ``path_or_xml`` is a file path or the URDF text itself (anything starting with ``<``). Per the URDF
-    spec a revolute/prismatic ``<limit>`` without ``lower``/``upper`` means 0; continuous joints are
-    unbounded whatever their ``<limit>`` says about position. Missing (or zero) ``velocity``/``effort``
-    mean "no limit". Fixed, floating and planar joints are not actuated and are left out.
-    """
-    text = os.fspath(path_or_xml)
-    if not text.lstrip().startswith("<"):
-        with open(text, encoding="utf-8") as handle:
-            text = handle.read()
-    root = ET.fromstring(text)
-    if root.tag != "robot":
-        raise ValueError(f"not a URDF: root element is <{root.tag}>, expected <robot>")
-    limits = []
-    for joint in root.iter("joint"):
-        joint_type = joint.get("type", "")
-        name = joint.get("name")
-        if joint_type not in ACTUATED_TYPES or not name:
-            continue
-        limit = joint.find("limit")
-        if joint_type == "continuous":
-            lower, upper = -math.inf, math.inf
-        else:
-            lower, upper = _limit_attr(limit, "lower", 0.0), _limit_attr(limit, "upper", 0.0)
-        limits.append(
-            JointLimit(
-                name=name,
-                type=joint_type,
-                lower=lower,
-                upper=upper,
-                velocity=_limit_attr(limit, "velocity", math.inf, zero_is_unlimited=True),
-                effort=_limit_attr(limit, "effort", math.inf, zero_is_unlimited=True),
-            )
-        )
-    return JointLimits(limits)
 
 
 # ---------------------------------------------------------------------------------------------------------------

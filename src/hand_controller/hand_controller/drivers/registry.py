@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -19,9 +19,9 @@ import yaml
 from rclpy.executors import SingleThreadedExecutor
 
 from contact_common.node import NodeStartError
+from contact_description import JointLimit, limit_array
 from contact_geometry.config import parse_yaml
 from hand_controller.core.backend import FirstOrderJoints
-from hand_controller.core.trajectory import JointLimits
 from hand_controller.drivers.flexiv_backend import BackendUnavailable, FlexivArmBackend, RdkArm, import_flexivrdk
 from hand_controller.drivers.movo_bridge import MovoBridge, default_remote_action
 
@@ -33,7 +33,7 @@ class Setup:
     node: Any  # the rclpy node (movo_bridge makes its clients and subscription on it)
     p: dict[str, Any]
     robot_groups: dict[str, list[str]]
-    limits: JointLimits
+    limits: Mapping[str, JointLimit]
     default_pose: dict[str, float]
     rdk: Any = None  # the flexivrdk module (flexiv_rdk only)
 
@@ -138,7 +138,7 @@ def make_flexiv_rdk(s: Setup, wanted: list[str]) -> Made:
     network = [n for n in str(s.p["network"]).replace(",", " ").split() if n]
     try:
         arm = RdkArm(s.rdk, serial, network, timeout_s=float(s.p["startup_timeout_s"]))
-        backend = FlexivArmBackend(arm, joints, max_velocities=s.limits.velocity(joints).tolist())
+        backend = FlexivArmBackend(arm, joints, max_velocities=limit_array(s.limits, joints, "velocity").tolist())
     except Exception as exc:  # noqa: BLE001 - the RDK raises its own (pybind11) types; one line, exit 2
         raise NodeStartError(f"Flexiv RDK, robot {serial}: {type(exc).__name__}: {exc}") from None
     return Made(backend, groups, f"{serial}, RDK NRT joint-position streaming")

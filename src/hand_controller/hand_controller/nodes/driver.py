@@ -36,7 +36,6 @@ from contact_common.node import (
     read_parameters,
 )
 from contact_description import load_robot
-from hand_controller.core.trajectory import JointLimits, limits_from_urdf
 from hand_controller.driver_interface import DriverInterface, driver_config, driver_parameters
 from hand_controller.drivers.registry import BACKENDS, Setup, flexiv_rdk
 
@@ -111,7 +110,7 @@ class DriverNode(Node):
             robot = load_robot(p["robot"])
         except (KeyError, FileNotFoundError, ValueError) as exc:
             raise NodeStartError(f"robot {p['robot']!r}: {exc}") from None
-        self.limits: JointLimits = limits_from_urdf(robot.urdf_xml)
+        self.limits = robot.limits
         setup = Setup(self, p, {g: list(js) for g, js in robot.groups.items()}, self.limits,
                       {j: v for pose in robot.default_pose.values() for j, v in pose.items()}, rdk)
         wanted = [c for c in str(p["controllers"]).replace(",", " ").split() if c]

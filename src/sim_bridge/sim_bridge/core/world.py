@@ -66,7 +66,6 @@ class SimWorld:
         import pybullet as p
 
         from contact_description import load_robot
-        from hand_controller.core.trajectory import limits_from_urdf
 
         self.spec = spec
         self.lock = threading.RLock()
@@ -76,7 +75,7 @@ class SimWorld:
             self.robot = load_robot(spec.robot)
         except (KeyError, FileNotFoundError, ValueError) as exc:
             raise ContactError("INVALID_INPUT", f"robot {spec.robot!r}: {exc}") from None
-        self.limits = limits_from_urdf(self.robot.urdf_xml)
+        self.limits = self.robot.limits
         try:
             scene_config = load_scene_config(spec.scene)
         except SceneNotFoundError as exc:
