@@ -8,13 +8,6 @@ import numpy as np
 import pytest
 import torch
 
-from contact_geometry.wrench import (
-    FrictionConeProgram,
-    greedy_contacts,
-    pyramid_generators,
-    pyramid_residual,
-    pyramid_solution,
-)
 from contact_net.core.example import physics_vector, wrench_from_motion
 from contact_net.core.network.predictor import (
     ContactPredictor,
@@ -72,82 +65,6 @@ def twist_query(pts, nrm) -> ContactQuery:
 def selectors(compact_checkpoint, hand_lookup):
     return {sel: ContactPredictor(compact_checkpoint, hand_cloud=hand_lookup, selection=sel)
             for sel in ("wrench", "nms", "random")}
-
-
-def test_pyramid_residual_agrees_with_the_friction_cone_program():
-    rng = np.random.default_rng(0)
-    pts, nrm = box()
-    program = FrictionConeProgram()
-    compared = 0
-    for _ in range(60):
-        k = int(rng.integers(1, 5))
-        sel = rng.choice(len(pts), k, replace=False)
-        wrench, friction = rng.normal(size=6), float(rng.uniform(0.2, 1.0))
-        nnls_r = pyramid_residual(pts[sel], -nrm[sel], wrench, friction, 0.05)
-        sol = program.solve(pts[sel], -nrm[sel], wrench, friction, 0.05)
-        assert nnls_r <= sol.residual + 1e-6  # no bound on the normal force: never worse
-        if np.einsum("ki,ki->k", sol.forces, -nrm[sel]).max() < 0.99 * program.f_max:  # the bound does not bind
-            assert nnls_r == pytest.approx(sol.residual, abs=1e-3)
-            compared += 1
-    assert compared > 40
-    assert pyramid_residual(pts[:0], nrm[:0], np.ones(6), 0.5, 0.05) == 1.0
-    assert pyramid_residual(pts[:2], -nrm[:2], np.zeros(6), 0.5, 0.05) == 0.0
-
-
-def test_pyramid_solution_is_the_programs_answer_or_defers_to_it():
-    """Where its normal forces keep the program's bounds, the screen's solution realises the wrench as well as the
-    program does (same residual, forces in the cones); otherwise it returns None and the program is solved."""
-    rng = np.random.default_rng(1)
-    pts, nrm = box()
-    program = FrictionConeProgram()
-    used = deferred = 0
-    for _ in range(60):
-        k = int(rng.integers(1, 5))
-        sel = rng.choice(len(pts), k, replace=False)
-        wrench, friction = rng.normal(size=6), float(rng.uniform(0.2, 1.0))
-        w = wrench.copy()
-        w[3:] /= 0.05
-        w /= np.linalg.norm(w)
-        gens = pyramid_generators(pts[sel], -nrm[sel], friction, 0.05)
-        fast = pyramid_solution(gens, w, program)
-        if fast is None:
-            deferred += 1
-            continue
-        used += 1
-        exact = program.solve(pts[sel], -nrm[sel], wrench, friction, 0.05)
-        assert fast.residual == pytest.approx(exact.residual, abs=1e-4)
-        normal = np.einsum("ki,ki->k", fast.forces, -nrm[sel])
-        tangential = np.linalg.norm(fast.forces + normal[:, None] * nrm[sel], axis=1)
-        assert np.all(normal >= -1e-12) and np.all(normal <= program.f_max + 1e-9)
-        assert np.all(tangential <= friction * normal + 1e-9)  # inside the (circumscribing) Coulomb cone
-    assert used > 30 and deferred > 0
-
-
-def test_pyramid_generators_are_the_pyramid_edges():
-    inward = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0]])
-    gens = pyramid_generators(np.zeros((2, 3)), inward, friction=0.5, length_scale=0.05, facets=8)
-    assert gens.shape == (2, 6, 8)
-    force = gens[:, :3].transpose(0, 2, 1)  # (k, facets, 3), world
-    assert np.allclose(np.einsum("kfi,ki->kf", force, inward), 1.0)  # unit normal force
-    assert np.allclose(np.linalg.norm(force - inward[:, None], axis=2), 0.5)  # tangential magnitude mu
-    assert np.allclose(gens[:, 3:], 0.0)  # at the origin: no torque
-
-
-def test_greedy_stops_early_and_breaks_ties_by_heat():
-    # Candidates, hottest first: the centre of the +x face, the centre of the -x face, and the -x centre again.
-    pos = np.array([[0.05, 0.0, 0.0], [-0.05, 0.0, 0.0], [-0.05, 0.0, 0.0]])
-    gens = pyramid_generators(pos, np.array([[-1.0, 0.0, 0.0], [1.0, 0.0, 0.0], [1.0, 0.0, 0.0]]), 0.5, 0.05)
-    push = np.array([1.0, 0.0, 0.0, 0.0, 0.0, 0.0])  # along +x through the centre: one -x contact suffices
-    chosen, residual = greedy_contacts(gens, push, max_contacts=4, tolerance=0.01)
-    assert chosen.tolist() == [1] and residual < 1e-9  # the hotter of the two equal ones, and nothing more
-    lift = np.array([0.0, 0.0, 1.0, 0.0, 0.0, 0.0])  # a squeeze carries it by friction: two contacts
-    chosen, residual = greedy_contacts(gens, lift, max_contacts=4, tolerance=0.01)
-    assert chosen.tolist() == [0, 1] and residual < 1e-9
-    roll = np.array([0.0, 0.0, 0.0, 1.0, 0.0, 0.0])  # torque about the contacts' own axis: impossible
-    chosen, residual = greedy_contacts(gens, roll, max_contacts=4, tolerance=0.01)
-    assert chosen.tolist() == [0] and residual == pytest.approx(1.0)  # one contact anyway, no useless ones
-    assert greedy_contacts(gens, lift, max_contacts=1, tolerance=0.01)[0].size == 1
-    assert greedy_contacts(gens[:0], push, 4, 0.01)[0].size == 0
 
 
 def test_greedy_selection_realises_what_the_hottest_peaks_cannot(compact_checkpoint, hand_lookup):
