@@ -1,6 +1,5 @@
-"""Contact selection and contact forces: NMS finds known peaks (with radius halving, inside the region mask),
-the friction-cone program realises a feasible wrench exactly and reports an infeasible one, and the geometric
-baseline gives valid antipodal contacts."""
+"""Contact selection: NMS finds known peaks (with radius halving, inside the region mask), and the geometric
+baseline gives valid antipodal contacts (the wrench math itself: test/contact_geometry/test_wrench.py)."""
 
 from __future__ import annotations
 

@@ -1,6 +1,6 @@
-"""Wrench-aware contact selection: the friction-pyramid NNLS residual agrees with the friction-cone program,
-the greedy choice among points spread over the hot region realises a wrench that the hottest peaks cannot,
-``selection="nms"`` is the original selection, and every selection is deterministic under a seed."""
+"""Wrench-aware contact selection: the greedy choice among points spread over the hot region realises a wrench
+that the hottest peaks cannot, ``selection="nms"`` is the original selection, and every selection is
+deterministic under a seed (the pyramids and the greedy choice themselves: test/contact_geometry/test_wrench.py)."""
 
 from __future__ import annotations
 
