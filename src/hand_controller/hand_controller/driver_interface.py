@@ -250,9 +250,7 @@ class DriverInterface:
         self._estop_reason = ""
         self._active: dict[str, _Run | None] = {c: None for c in self.groups}
         self._stream_watchdogs = {c: Watchdog(self.config.watchdog_timeout_s, clock=self._now) for c in self.groups}
-        self._last_sample: JointStateSample | None = None
         self._outcomes: dict[bytes, _Outcome] = {}  # goal id -> what its execute coroutine awaits
-        self.joint_state_count = 0
 
         self._joint_state_pub = node.create_publisher(JointState, self.config.joint_states_topic, RELIABLE)
         self._estopped_pub = node.create_publisher(Bool, "~/estopped", LATCHED)
@@ -337,7 +335,6 @@ class DriverInterface:
         except Exception as exc:  # noqa: BLE001 - any backend failure is a hardware fault, reported below
             self._fault(f"backend read failed: {type(exc).__name__}: {exc}")
             return None
-        self._last_sample = sample
         return sample
 
     def _fault(self, message: str) -> None:
@@ -380,7 +377,6 @@ class DriverInterface:
         msg.velocity = np.asarray(sample.velocity, dtype=float).tolist()
         msg.effort = np.asarray(sample.effort, dtype=float).tolist()
         self._joint_state_pub.publish(msg)
-        self.joint_state_count += 1
 
     # ------------------------------------------------------------------ starting trajectories
 
@@ -630,7 +626,7 @@ class DriverInterface:
                     response.message = f"cannot enable: backend recovery failed: {type(exc).__name__}: {exc}"
                     return response
             try:
-                self._last_sample = self._backend.read()  # the hardware must answer before goals are taken
+                self._backend.read()  # the hardware must answer before goals are taken
             except Exception as exc:  # noqa: BLE001 - reported to the caller; stays e-stopped
                 response.success = False
                 response.message = f"cannot enable: backend read failed: {type(exc).__name__}: {exc}"

@@ -236,7 +236,6 @@ class GeometricBackend(Backend):
         self._rng = np.random.default_rng(params.seed)
         self._tracks: dict[str, np.ndarray] = {}
         self._next_track = 0
-        self.last_plane: Plane | None = None
         self.min_height = params.min_height_m
         self._band_free = replace(params, table_height_range_m=None)  # the band is applied before the fit
 
@@ -279,7 +278,6 @@ class GeometricBackend(Backend):
             grid[rows, cols] = np.arange(len(rows))
             plane = fit_table_plane(base_points(2 * rows, 2 * cols), self.up, self._band_free, self._rng, grid,
                                     reach=(4, 20))
-            self.last_plane = plane
             if plane is None:
                 return [], "no table plane found (no level surface in table_height_range_m)"
             with np.errstate(invalid="ignore"):

@@ -105,7 +105,6 @@ class FirstOrderJoints:
         self._clock = clock
         self._t = clock()
         self._index = {name: i for i, name in enumerate(self.joint_names)}
-        self.commands_received = 0
 
     def _advance(self) -> None:
         now = self._clock()
@@ -133,7 +132,6 @@ class FirstOrderJoints:
         for name, value in positions.items():
             i = self._index[name]  # KeyError for an unknown joint: a bug in the caller
             self._q_cmd[i] = min(max(float(value), self._lower[i]), self._upper[i])
-        self.commands_received += 1
 
     def hold(self) -> None:
         self._advance()

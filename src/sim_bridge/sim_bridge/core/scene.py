@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -104,7 +103,6 @@ class Scene:
         self._objects: dict[str, SceneObject] = {}
         self._steps = 0
         self._slab: int | None = None  # a collision shape for measuring heights (_extreme_z)
-        self.build_time_s = 0.0
 
     # ------------------------------------------------------------------ basics
 
@@ -356,7 +354,6 @@ def build_scene(
 def _build(scene: Scene) -> None:
     import pybullet as p
 
-    t0 = time.perf_counter()
     cfg, client = scene.config, scene.client
     phys = cfg.physics
     p.resetSimulation(p.RESET_USE_DEFORMABLE_WORLD if cfg.deformable_world else 0, physicsClientId=client)
@@ -382,7 +379,6 @@ def _build(scene: Scene) -> None:
         _place_random_objects(scene, cfg.random_objects, random_rng)
     scene.step(round(phys.settle_s / phys.timestep_s))
     scene._steps = 0
-    scene.build_time_s = time.perf_counter() - t0
 
 
 def _support_top(scene: Scene, support: str) -> float:
