@@ -3,7 +3,7 @@
 <package format="3">
   <name>contact_geometry</name>
   <version>0.1.0</version>
-  <description>The ROS-free math layer every package uses: contact wrenches, friction cones and the contact-force program (wrench).</description>
+  <description>The ROS-free math layer every package uses: rotations and transforms, farthest-point sampling, mass properties, cache files, strict configuration parsing, contact wrenches and the contact-force program.</description>
   <maintainer email="maintainers@contact-manipulation.dev">Contact manipulation maintainers</maintainer>
   <license>Apache-2.0</license>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): cvxpy -->

@@ -15,8 +15,8 @@ setup(
     maintainer="Contact manipulation maintainers",
     maintainer_email="maintainers@contact-manipulation.dev",
     description=(
-        "The ROS-free math layer every package uses: contact wrenches, friction cones and the contact-force "
-        "program (wrench)."
+        "The ROS-free math layer every package uses: rotations and transforms, farthest-point sampling, mass "
+        "properties, cache files, strict configuration parsing, contact wrenches and the contact-force program."
     ),
     license="Apache-2.0",
     entry_points={"console_scripts": []},
