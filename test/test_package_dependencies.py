@@ -40,6 +40,7 @@ KEYS = {
     "cv2": "python3-opencv",
     "open3d": "python3-open3d",
     "pytest": "python3-pytest",
+    "hypothesis": "python3-hypothesis",
     "pinocchio": "pinocchio",
     "ompl": "ompl",
     "dynamixel_sdk": "dynamixel_sdk",

@@ -49,6 +49,7 @@ from contact_common.conversions import (
     unpack_rgb,
 )
 from contact_geometry.rotations import quaternion_to_matrix
+from contact_geometry.testing import same_rotation, translations, unit_quaternions
 
 PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
@@ -583,21 +584,6 @@ def intrinsics(draw: st.DrawFn) -> Intrinsics:
     return Intrinsics(w, h, k, np.array(d), model, r, p, frame_id=draw(field_names))
 
 
-@st.composite
-def _unit_quaternions(draw: st.DrawFn) -> np.ndarray:
-    kind = draw(st.sampled_from(["random", "half_turn", "axis"]))
-    if kind == "axis":  # exact identity and 180° turns about the axes (Shepperd's hard cases)
-        return np.array(draw(st.sampled_from([(0, 0, 0, 1), (1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0)])), float)
-    q = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
-    if kind == "half_turn":
-        q[3] = 0.0
-    norm = np.linalg.norm(q)
-    if norm < 0.1:
-        q, norm = np.array([0.3, -0.2, 0.5, 0.8]), np.linalg.norm([0.3, -0.2, 0.5, 0.8])
-    return q / norm
-
-
-unit_quaternions = _unit_quaternions()
 
 
 @FEW
@@ -653,11 +639,6 @@ def test_intrinsics_errors() -> None:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-translations = st.lists(st.floats(-100, 100), min_size=3, max_size=3).map(np.array)
-
-
-def same_rotation(q1: np.ndarray, q2: np.ndarray, tol: float = 1e-9) -> bool:
-    return bool(np.allclose(q1, q2, atol=tol) or np.allclose(q1, -q2, atol=tol))
 
 
 @PROPERTY

@@ -26,51 +26,13 @@ from contact_geometry.rotations import (
     transform_points,
     xyz_rpy_matrix,
 )
+from contact_geometry.testing import rotate, same_rotation, translations, unit_quaternions
 
 PROPERTY = settings(max_examples=150, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 FEW = settings(max_examples=50, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 
 
-def hamilton(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Hamilton product of (x, y, z, w) quaternions, written out independently of the module."""
-    ax, ay, az, aw = a
-    bx, by, bz, bw = b
-    return np.array(
-        [
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-            aw * bw - ax * bx - ay * by - az * bz,
-        ]
-    )
-
-
-def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
-    conj = np.array([-q[0], -q[1], -q[2], q[3]])
-    return hamilton(hamilton(q, np.array([*v, 0.0])), conj)[:3]
-
-
-@st.composite
-def _unit_quaternions(draw: st.DrawFn) -> np.ndarray:
-    kind = draw(st.sampled_from(["random", "half_turn", "axis"]))
-    if kind == "axis":  # exact identity and 180° turns about the axes (Shepperd's hard cases)
-        return np.array(draw(st.sampled_from([(0, 0, 0, 1), (1, 0, 0, 0), (0, 1, 0, 0), (0, 0, 1, 0)])), float)
-    q = np.array(draw(st.lists(st.floats(-1, 1), min_size=4, max_size=4)))
-    if kind == "half_turn":
-        q[3] = 0.0
-    norm = np.linalg.norm(q)
-    if norm < 0.1:
-        q, norm = np.array([0.3, -0.2, 0.5, 0.8]), np.linalg.norm([0.3, -0.2, 0.5, 0.8])
-    return q / norm
-
-
-unit_quaternions = _unit_quaternions()
-translations = st.lists(st.floats(-100, 100), min_size=3, max_size=3).map(np.array)
 angles = st.floats(-math.pi, math.pi)
-
-
-def same_rotation(q1: np.ndarray, q2: np.ndarray, tol: float = 1e-9) -> bool:
-    return bool(np.allclose(q1, q2, atol=tol) or np.allclose(q1, -q2, atol=tol))
 
 
 @PROPERTY
