@@ -8,6 +8,7 @@ import json
 import numpy as np
 import pytest
 
+from contact_geometry.meshes import connected_components, tet_volumes
 from contact_net.core.example import N_POINTS, PHYSICS_SLOTS
 from contact_net.core.synthesis import deformable
 from contact_net.core.synthesis.deformable import cloth, common, plasticine
@@ -100,7 +101,7 @@ def test_cloth_meshes_follow_the_seed_paper():
         geo = cloth.cloth_geometry(json.dumps(recipe, sort_keys=True))
         shapes.add(recipe["shape"])
         assert len(geo.vertices) <= cloth.MAX_CLOTH_VERTICES
-        assert cloth._components(geo.faces, len(geo.vertices)) == 1
+        assert connected_components(geo.faces, len(geo.vertices)) == 1
         assert np.all(geo.vertices[:, 2] == 0.0)
     assert shapes == {"square", "tshirt"}
 
@@ -112,7 +113,7 @@ def test_plasticine_surface_is_closed_and_outward():
     normal = np.cross(tri[:, 1] - tri[:, 0], tri[:, 2] - tri[:, 0])
     # Divergence theorem: a closed outward surface encloses the tets' volume.
     enclosed = np.einsum("ij,ij->i", tri[:, 0], normal).sum() / 6.0
-    assert enclosed == pytest.approx(plasticine.tet_volumes(geo.points, geo.tets).sum(), rel=1e-9)
+    assert enclosed == pytest.approx(tet_volumes(geo.points, geo.tets).sum(), rel=1e-9)
     edges = np.sort(np.concatenate([geo.faces[:, [0, 1]], geo.faces[:, [1, 2]], geo.faces[:, [2, 0]]]), axis=1)
     _, counts = np.unique(edges, axis=0, return_counts=True)
     assert np.all(counts == 2)  # watertight

@@ -8,11 +8,11 @@ import pytest
 
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError, error_code
+from contact_geometry.meshes import connected_components
 from contact_geometry.rotations import matrix_to_rotation_vector, quaternion_to_matrix, rotation_vector_to_matrix
 from sim_bridge.core.camera import PybulletCamera, look_at
 from sim_bridge.core.contact_forces import apply_contact_forces
 from sim_bridge.core.deformables import PlasticineParams, TshirtParams, cloth_mesh, plasticine_mesh
-from sim_bridge.core.meshes import connected_components
 from sim_bridge.core.scene import build_scene, decode_segmentation
 from sim_bridge.core.scene_config import SceneConfigError, parse_scene_config
 from sim_bridge.core.scene_library import available_scenes, load_scene_config

@@ -28,8 +28,9 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_geometry.meshes import connected_components
 from contact_geometry.rotations import matrix_to_pose
-from sim_bridge.core.meshes import Mesh, TetMesh, cached_file, connected_components, grid_sheet, tet_block
+from sim_bridge.core.meshes import Mesh, TetMesh, cached_file, grid_sheet, tet_block
 
 RGBA = tuple[float, float, float, float]
 

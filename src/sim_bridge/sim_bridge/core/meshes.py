@@ -17,16 +17,14 @@ from pathlib import Path
 
 import numpy as np
 
-from contact_geometry import io
+from contact_geometry import io, meshes
 
 __all__ = [
     "Mesh",
     "TetMesh",
     "cache_dir",
     "cached_file",
-    "connected_components",
     "grid_sheet",
-    "point_in_polygon",
     "prism",
     "revolve",
     "tet_block",
@@ -73,8 +71,7 @@ class TetMesh:
         return "\n".join(lines) + "\n"
 
     def volumes(self) -> np.ndarray:
-        a, b, c, d = (self.points[self.tets[:, i]] for i in range(4))
-        return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
+        return meshes.tet_volumes(self.points, self.tets)
 
 
 # ---------------------------------------------------------------------------------------------------------------
@@ -190,80 +187,17 @@ def prism(outline: Sequence[Sequence[float]], z0: float, z1: float) -> Mesh:
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def point_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    """Even-odd test of (N, 2) points against a closed (K, 2) polygon."""
-    x, y = points[:, 0][:, None], points[:, 1][:, None]
-    x0, y0 = polygon[:, 0][None, :], polygon[:, 1][None, :]
-    x1, y1 = np.roll(polygon[:, 0], -1)[None, :], np.roll(polygon[:, 1], -1)[None, :]
-    crosses = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return np.count_nonzero(crosses & (x < x_at), axis=1) % 2 == 1
-
-
 def grid_sheet(outline: Sequence[Sequence[float]], spacing: float) -> Mesh:
-    """A flat (z = 0) triangulated grid of the square cells whose centres lie inside ``outline``.
-
-    Only vertices used by a kept cell are kept, so the sheet has the outline's shape to within one
-    cell; vertices are centred on their mean so the mesh frame is the sheet's centre.
-    """
-    poly = np.asarray(outline, dtype=np.float64)
-    lo, hi = poly.min(axis=0), poly.max(axis=0)
-    nx = max(1, round((hi[0] - lo[0]) / spacing))
-    ny = max(1, round((hi[1] - lo[1]) / spacing))
-    xs = np.linspace(lo[0], hi[0], nx + 1)
-    ys = np.linspace(lo[1], hi[1], ny + 1)
-    cx, cy = np.meshgrid((xs[:-1] + xs[1:]) / 2, (ys[:-1] + ys[1:]) / 2, indexing="ij")
-    inside = point_in_polygon(np.column_stack([cx.ravel(), cy.ravel()]), poly).reshape(nx, ny)
-    vid = -np.ones((nx + 1, ny + 1), dtype=np.int64)
-    for i, j in zip(*np.nonzero(inside)):
-        for di in (0, 1):
-            for dj in (0, 1):
-                vid[i + di, j + dj] = 0
-    used = np.argwhere(vid == 0)
-    vid[used[:, 0], used[:, 1]] = np.arange(len(used))
-    vertices = np.column_stack([xs[used[:, 0]], ys[used[:, 1]], np.zeros(len(used))])
-    faces = []
-    for i, j in zip(*np.nonzero(inside)):
-        a, b, c, d = vid[i, j], vid[i + 1, j], vid[i + 1, j + 1], vid[i, j + 1]
-        # Alternate the diagonal so the sheet has no preferred shear direction.
-        faces += [(a, b, c), (a, c, d)] if (i + j) % 2 == 0 else [(a, b, d), (b, c, d)]
+    """:func:`contact_geometry.meshes.grid_sheet` of ``outline``, its vertices centred on their mean so that the
+    mesh frame is the sheet's centre."""
+    vertices, faces = meshes.grid_sheet(np.asarray(outline, dtype=np.float64), spacing)
     vertices[:, :2] -= vertices[:, :2].mean(axis=0)
-    return Mesh(vertices, np.asarray(faces, dtype=np.int64))
-
-
-def connected_components(faces: np.ndarray, n_vertices: int) -> int:
-    """Number of connected components of a mesh's vertex graph (isolated vertices count)."""
-    parent = np.arange(n_vertices)
-
-    def find(i: int) -> int:
-        while parent[i] != i:
-            parent[i] = parent[parent[i]]
-            i = parent[i]
-        return i
-
-    for tri in np.asarray(faces):
-        roots = [find(int(v)) for v in tri]
-        for r in roots[1:]:
-            parent[find(r)] = find(roots[0])
-    return len({find(i) for i in range(n_vertices)})
+    return Mesh(vertices, faces)
 
 
 # ---------------------------------------------------------------------------------------------------------------
 # Tetrahedral volumes
 # ---------------------------------------------------------------------------------------------------------------
-
-# Kuhn's subdivision of a cube into six tetrahedra along its main diagonal: neighbouring cubes
-# split their shared faces the same way, so the whole grid is conforming.
-_KUHN = (
-    ((0, 0, 0), (1, 0, 0), (1, 1, 0), (1, 1, 1)),
-    ((0, 0, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 1, 0), (1, 1, 0), (1, 1, 1)),
-    ((0, 0, 0), (0, 1, 0), (0, 1, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 0, 1), (0, 1, 1), (1, 1, 1)),
-)
-
 
 def tet_block(size: Sequence[float], nodes_per_axis: int, roundness: float = 0.0) -> TetMesh:
     """A box of ``size`` (x, y, z) as a Kuhn-subdivided node grid, centred at the origin.
@@ -276,33 +210,8 @@ def tet_block(size: Sequence[float], nodes_per_axis: int, roundness: float = 0.0
         raise ValueError("nodes_per_axis must be at least 2")
     if not 0.0 <= roundness <= 1.0:
         raise ValueError("roundness must be in [0, 1]")
-    g = np.linspace(-1.0, 1.0, n)
-    u = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)  # index (i * n + j) * n + k
-    # Cube → ball (the standard area-preserving-ish map), then blend.
-    x, y, z = u[:, 0], u[:, 1], u[:, 2]
-    ball = u * np.column_stack(
-        [
-            np.sqrt(np.clip(1 - y**2 / 2 - z**2 / 2 + y**2 * z**2 / 3, 0, None)),
-            np.sqrt(np.clip(1 - z**2 / 2 - x**2 / 2 + z**2 * x**2 / 3, 0, None)),
-            np.sqrt(np.clip(1 - x**2 / 2 - y**2 / 2 + x**2 * y**2 / 3, 0, None)),
-        ]
-    )
-    points = ((1 - roundness) * u + roundness * ball) * (np.asarray(size, dtype=np.float64) / 2)
-
-    def index(i: int, j: int, k: int) -> int:
-        return (i * n + j) * n + k
-
-    tets = []
-    for i in range(n - 1):
-        for j in range(n - 1):
-            for k in range(n - 1):
-                for corners in _KUHN:
-                    tets.append([index(i + a, j + b, k + c) for a, b, c in corners])
-    tets = np.asarray(tets, dtype=np.int64)
-    mesh = TetMesh(points, tets)
-    flip = mesh.volumes() < 0
-    tets[flip, 1], tets[flip, 2] = tets[flip, 2].copy(), tets[flip, 1].copy()
-    mesh = TetMesh(points, tets)
+    points = meshes.cube_to_ball(n, roundness) * (np.asarray(size, dtype=np.float64) / 2)
+    mesh = TetMesh(points, meshes.orient_tets(points, meshes.kuhn_tets(n)))
     if np.any(mesh.volumes() <= 0):
         raise ValueError("roundness too high: degenerate tetrahedra")
     return mesh

@@ -9,9 +9,8 @@ from dataclasses import asdict, dataclass
 from typing import Any
 
 import numpy as np
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 
+from contact_geometry.meshes import connected_components, grid_sheet
 from contact_net.core.example import N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
 from contact_net.core.synthesis.deformable.common import (
@@ -161,50 +160,6 @@ def _cloth_folds(recipe: dict[str, Any]) -> list[tuple[str, tuple[float, float],
     ]
 
 
-def _point_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
-    x, y = points[:, 0][:, None], points[:, 1][:, None]
-    x0, y0 = polygon[:, 0][None, :], polygon[:, 1][None, :]
-    x1, y1 = np.roll(polygon[:, 0], -1)[None, :], np.roll(polygon[:, 1], -1)[None, :]
-    crosses = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_at = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return np.count_nonzero(crosses & (x < x_at), axis=1) % 2 == 1
-
-
-def _grid_sheet(outline: np.ndarray, spacing: float) -> tuple[np.ndarray, np.ndarray]:
-    """A flat triangulated grid of the square cells whose centres lie inside ``outline`` (outline coordinates)."""
-    lo, hi = outline.min(axis=0), outline.max(axis=0)
-    nx = max(1, round((hi[0] - lo[0]) / spacing))
-    ny = max(1, round((hi[1] - lo[1]) / spacing))
-    xs = np.linspace(lo[0], hi[0], nx + 1)
-    ys = np.linspace(lo[1], hi[1], ny + 1)
-    cx, cy = np.meshgrid((xs[:-1] + xs[1:]) / 2, (ys[:-1] + ys[1:]) / 2, indexing="ij")
-    inside = _point_in_polygon(np.column_stack([cx.ravel(), cy.ravel()]), outline).reshape(nx, ny)
-    used = np.zeros((nx + 1, ny + 1), dtype=bool)
-    ci, cj = np.nonzero(inside)
-    for di in (0, 1):
-        for dj in (0, 1):
-            used[ci + di, cj + dj] = True
-    vid = -np.ones((nx + 1, ny + 1), dtype=np.int64)
-    ui, uj = np.nonzero(used)
-    vid[ui, uj] = np.arange(len(ui))
-    vertices = np.column_stack([xs[ui], ys[uj], np.zeros(len(ui))])
-    a, b, c, d = vid[ci, cj], vid[ci + 1, cj], vid[ci + 1, cj + 1], vid[ci, cj + 1]
-    even = (ci + cj) % 2 == 0  # alternate the diagonal: no preferred shear direction
-    faces = np.concatenate([
-        np.column_stack([a, b, c])[even], np.column_stack([a, c, d])[even],
-        np.column_stack([a, b, d])[~even], np.column_stack([b, c, d])[~even],
-    ])
-    return vertices, faces
-
-
-def _components(faces: np.ndarray, n: int) -> int:
-    rows = np.concatenate([faces[:, 0], faces[:, 1], faces[:, 2]])
-    cols = np.concatenate([faces[:, 1], faces[:, 2], faces[:, 0]])
-    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
-    return int(connected_components(graph, directed=False)[0])
-
-
 @dataclass(frozen=True)
 class ClothGeometry:
     vertices: np.ndarray  # (n, 3) rest sheet, z = 0, centred on the vertex mean
@@ -221,10 +176,10 @@ def cloth_geometry(recipe_json: str) -> ClothGeometry:
     if spacing <= 0:
         raise ValueError("cloth: spacing_m must be positive")
     outline = _cloth_outline(recipe)
-    vertices, faces = _grid_sheet(outline, spacing)
+    vertices, faces = grid_sheet(outline, spacing)
     if len(vertices) > MAX_CLOTH_VERTICES:
         raise ValueError(f"cloth: {len(vertices)} vertices, more than {MAX_CLOTH_VERTICES}")
-    if _components(faces, len(vertices)) != 1:
+    if connected_components(faces, len(vertices)) != 1:
         raise ValueError("cloth: the sheet is not one connected component at this spacing")
     offset = vertices[:, :2].mean(axis=0)
     vertices[:, :2] -= offset

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_geometry.meshes import cube_to_ball, kuhn_tets, orient_tets, tet_volumes
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
@@ -102,22 +103,6 @@ def sample_recipe(rng: np.random.Generator) -> dict[str, Any]:
     raise RuntimeError("could not sample a valid plasticine recipe in 20 tries")
 
 
-# Kuhn's subdivision of a cube into six tetrahedra along its main diagonal (conforming across cubes).
-_KUHN = (
-    ((0, 0, 0), (1, 0, 0), (1, 1, 0), (1, 1, 1)),
-    ((0, 0, 0), (1, 0, 0), (1, 0, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 1, 0), (1, 1, 0), (1, 1, 1)),
-    ((0, 0, 0), (0, 1, 0), (0, 1, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 0, 1), (1, 0, 1), (1, 1, 1)),
-    ((0, 0, 0), (0, 0, 1), (0, 1, 1), (1, 1, 1)),
-)
-
-
-def tet_volumes(points: np.ndarray, tets: np.ndarray) -> np.ndarray:
-    a, b, c, d = (points[tets[:, i]] for i in range(4))
-    return np.einsum("ij,ij->i", np.cross(b - a, c - a), d - a) / 6.0
-
-
 @dataclass(frozen=True)
 class VolumeGeometry:
     points: np.ndarray  # (n, 3) rest nodes, centred at the origin
@@ -135,28 +120,13 @@ def volume_geometry(recipe_json: str) -> VolumeGeometry:
     roundness, taper, bend = float(recipe["roundness"]), float(recipe["taper"]), float(recipe["bend"])
     if n < 2 or np.any(size <= 0) or not 0.0 <= roundness <= 1.0:
         raise ValueError("plasticine: need nodes_per_axis >= 2, positive sizes and roundness in [0, 1]")
-    g = np.linspace(-1.0, 1.0, n)
-    u = np.stack(np.meshgrid(g, g, g, indexing="ij"), axis=-1).reshape(-1, 3)
-    x, y, z = u[:, 0], u[:, 1], u[:, 2]
-    ball = u * np.column_stack([
-        np.sqrt(np.clip(1 - y**2 / 2 - z**2 / 2 + y**2 * z**2 / 3, 0, None)),
-        np.sqrt(np.clip(1 - z**2 / 2 - x**2 / 2 + z**2 * x**2 / 3, 0, None)),
-        np.sqrt(np.clip(1 - x**2 / 2 - y**2 / 2 + x**2 * y**2 / 3, 0, None)),
-    ])
-    q = ((1 - roundness) * u + roundness * ball)
+    q = cube_to_ball(n, roundness)
     s = 1.0 - taper * (q[:, 0] + 1.0) / 2.0  # thinner towards +x
     q[:, 1] *= s
     q[:, 2] *= s
     q *= size / 2
     q[:, 2] += bend * size[2] * (2.0 * q[:, 0] / size[0]) ** 2  # a banana: ends up (bend > 0) or down
-    index = np.arange(n**3).reshape(n, n, n)
-    tets = []
-    for corners in _KUHN:
-        cols = [index[a:n - 1 + a, b:n - 1 + b, c:n - 1 + c].ravel() for a, b, c in corners]
-        tets.append(np.column_stack(cols))
-    tets = np.concatenate(tets)
-    vol = tet_volumes(q, tets)
-    tets[vol < 0, 1], tets[vol < 0, 2] = tets[vol < 0, 2].copy(), tets[vol < 0, 1].copy()
+    tets = orient_tets(q, kuhn_tets(n))
     vol = tet_volumes(q, tets)
     if np.any(vol <= 1e-12 * np.prod(size)):
         raise ValueError("plasticine: degenerate tetrahedra (roundness, taper or bend too high)")
