@@ -79,3 +79,13 @@ def test_content_addressed_file_names_carry_the_hash(tmp_path) -> None:
     assert content_addressed_file(tmp_path, "mesh v1", ".obj", stem="cup") == a and a.stat().st_mtime_ns == mtime
     b = content_addressed_file(tmp_path, b"mesh v2", ".obj")
     assert b.name == hashlib.sha1(b"mesh v2").hexdigest()[:16] + ".obj" and b != a
+
+
+def test_quiet_stdout_silences_the_file_descriptor_too() -> None:
+    import subprocess
+    import sys
+
+    code = ("import os\nfrom contact_geometry.io import quiet_stdout\nprint('before', flush=True)\n"
+            "with quiet_stdout():\n    print('python')\n    os.write(1, b'c level\\n')\nprint('after')\n")
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60, check=True).stdout
+    assert out.split() == ["before", "after"]

@@ -5,17 +5,22 @@
 - :func:`atomic_write`: through a temporary file in the target's folder and a rename, so that concurrent
   readers (other workers, other processes building the same asset) see all of a file or none of it;
 - :func:`content_addressed_file`: an asset written once under a name that carries the hash of its bytes (a
-  reader that caches by file name, as pybullet does for meshes, can never get stale geometry).
+  reader that caches by file name, as pybullet does for meshes, can never get stale geometry);
+- :func:`quiet_stdout`: file descriptor 1 sent to ``/dev/null`` for a while (what C++ libraries print there, such
+  as pybullet's ``Nodes: 125`` on every soft-body load, bypasses ``sys.stdout``).
 """
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
+import sys
 import tempfile
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["atomic_write", "cache_dir", "content_addressed_file"]
+__all__ = ["atomic_write", "cache_dir", "content_addressed_file", "quiet_stdout"]
 
 
 def cache_dir(name: str, env: str | None = None) -> Path:
@@ -60,3 +65,22 @@ def content_addressed_file(directory: str | os.PathLike, data: bytes | str, suff
     if not path.exists():
         atomic_write(path, payload)
     return path
+
+
+@contextlib.contextmanager
+def quiet_stdout() -> Iterator[None]:
+    """Silence file descriptor 1 (C/C++ prints included) inside the ``with`` block; no-op without a real stdout."""
+    sys.stdout.flush()
+    try:
+        saved = os.dup(1)
+    except OSError:  # no real stdout: nothing to silence
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as devnull:
+            os.dup2(devnull.fileno(), 1)
+        yield
+    finally:
+        sys.stdout.flush()  # what Python printed inside the block goes where the block sent it
+        os.dup2(saved, 1)
+        os.close(saved)

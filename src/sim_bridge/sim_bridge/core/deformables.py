@@ -20,14 +20,13 @@ from __future__ import annotations
 import contextlib
 import itertools
 import math
-import os
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
+from contact_geometry.io import quiet_stdout
 from contact_geometry.meshes import connected_components
 from contact_geometry.rotations import matrix_to_pose
 from sim_bridge.core.meshes import Mesh, TetMesh, cached_file, grid_sheet, tet_block
@@ -45,7 +44,6 @@ __all__ = [
     "load_cloth",
     "load_volume",
     "plasticine_mesh",
-    "quiet_stdout",
     "rope_segment_offset",
     "tshirt_outline",
 ]
@@ -122,24 +120,6 @@ class RopeParams:
     rolling_friction: float = 1e-4
     joint_max_force_n: float = 50.0
     rgba: RGBA = (0.85, 0.80, 0.65, 1.0)
-
-
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence what pybullet's C++ prints to stdout (``Nodes: 125`` ... on every soft-body load)."""
-    sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:  # no real stdout: nothing to silence
-        yield
-        return
-    try:
-        with open(os.devnull, "wb") as devnull:
-            os.dup2(devnull.fileno(), 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
 
 
 # ---------------------------------------------------------------------------------------------------------------

@@ -33,6 +33,7 @@ from typing import Any
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.io import quiet_stdout
 from contact_geometry.rotations import matrix_to_pose, pose_matrix, rpy_to_matrix
 from sim_bridge.core import deformables, objects
 from sim_bridge.core.scene_config import (
@@ -518,7 +519,7 @@ def _load_urdf_file(
     pos, orn = matrix_to_pose(T)
     flags = p.URDF_USE_INERTIA_FROM_FILE if params.use_file_inertia else 0
     try:
-        with deformables.quiet_stdout():
+        with quiet_stdout():
             body = p.loadURDF(
                 params.file,
                 pos,

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_geometry.io import quiet_stdout
 from contact_geometry.meshes import connected_components, grid_sheet
 from contact_net.core.example import N_POINTS, Example, physics_vector
 from contact_net.core.record import Record
@@ -37,7 +38,6 @@ from contact_net.core.synthesis.deformable.simulation import (
     check_state,
     obj_text,
     path_positions,
-    quiet_stdout,
     yaw_quaternion,
 )
 

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from contact_geometry.io import quiet_stdout
 from contact_geometry.meshes import cube_to_ball, kuhn_tets, orient_tets, tet_volumes
 from contact_net.core import surface
 from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, physics_vector
@@ -37,7 +38,6 @@ from contact_net.core.synthesis.deformable.simulation import (
     check_motion,
     check_state,
     path_positions,
-    quiet_stdout,
     vtk_text,
     yaw_quaternion,
 )
