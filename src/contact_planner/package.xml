@@ -21,7 +21,8 @@
   <exec_depend>python3-rich</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-requests</exec_depend>
-  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): python-fcl, pydantic -->
+  <exec_depend>contact_geometry</exec_depend>
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): pydantic, python-fcl -->
 
   <test_depend>python3-pytest</test_depend>
 

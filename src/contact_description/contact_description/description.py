@@ -41,15 +41,17 @@ import dataclasses
 import hashlib
 import math
 import os
-import tempfile
 import xml.etree.ElementTree as ET
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
-import yaml
+import numpy as np
 
 from contact_description import assembly
 from contact_description.paths import available_parts, config_path
+from contact_geometry import io as geometry_io
+from contact_geometry.config import load_yaml
 
 CACHE_ENV = "CONTACT_DESCRIPTION_CACHE"
 
@@ -127,7 +129,7 @@ class RobotDescription:
 def load_robot(name_or_yaml: str | os.PathLike, cache_dir: str | os.PathLike | None = None) -> RobotDescription:
     """The robot of ``config/robots/<name>.yaml`` (or of a YAML path), assembled, checked and cached."""
     source = config_path(name_or_yaml)
-    config = yaml.safe_load(source.read_text())
+    config = load_yaml(source, "robot file")
     if not isinstance(config, dict):
         raise ValueError(f"{source}: not a mapping")
     robot, mounts = build_urdf(config, source.parent)
@@ -226,8 +228,18 @@ def _provenances(config: dict[str, Any], base_dir: Path) -> list[str]:
     return seen
 
 
+def _limit_value(attrs: Mapping[str, str], key: str) -> float:
+    """A velocity/effort limit; missing, zero or negative mean "no limit" (URDFs write ``velocity="0"`` when the
+    value is unknown, and a zero limit would forbid all motion)."""
+    value = float(attrs.get(key, math.inf))
+    return value if value > 0.0 else math.inf
+
+
 def joint_limits(robot: ET.Element) -> dict[str, JointLimit]:
-    """Every movable joint's limits from its ``<limit>`` (continuous: unbounded position)."""
+    """Every movable joint's limits from its ``<limit>``, in URDF order. Continuous joints are unbounded in
+    position; a missing ``lower``/``upper`` is 0 (the URDF spec); see :func:`_limit_value` for velocity and
+    effort. ``ValueError`` for floating/planar joints, a revolute/prismatic joint without ``<limit>`` and
+    ``lower > upper``."""
     limits: dict[str, JointLimit] = {}
     for name, joint in assembly.joints(robot).items():
         kind = joint.get("type")
@@ -243,9 +255,20 @@ def joint_limits(robot: ET.Element) -> dict[str, JointLimit]:
             lower, upper = -math.inf, math.inf
         else:  # URDF's defaults for a missing lower/upper are 0
             lower, upper = float(attrs.get("lower", 0.0)), float(attrs.get("upper", 0.0))
-        limits[name] = JointLimit(lower, upper, float(attrs.get("velocity", math.inf)),
-                                  float(attrs.get("effort", math.inf)))
+        if lower > upper:
+            raise ValueError(f"joint {name}: lower limit {lower} > upper limit {upper}")
+        limits[name] = JointLimit(lower, upper, _limit_value(attrs, "velocity"), _limit_value(attrs, "effort"))
     return limits
+
+
+_UNLIMITED = {"lower": -math.inf, "upper": math.inf, "velocity": math.inf, "effort": math.inf}
+
+
+def limit_array(limits: Mapping[str, JointLimit], names: Sequence[str], attr: str) -> np.ndarray:
+    """One limit (``"lower"``, ``"upper"``, ``"velocity"`` or ``"effort"``) of each joint in ``names`` as a
+    float64 array; a joint without limits is unlimited (``∓inf``)."""
+    default = _UNLIMITED[attr]
+    return np.array([getattr(limits[n], attr) if n in limits else default for n in names], dtype=np.float64)
 
 
 def _validate(robot: RobotDescription, element: ET.Element) -> None:
@@ -289,14 +312,9 @@ def _validate(robot: RobotDescription, element: ET.Element) -> None:
 # ------------------------------------------------------------------------------------------------ writing
 
 def cache_dir(override: str | os.PathLike | None = None) -> Path:
-    """Where generated URDFs go: ``override``, ``$CONTACT_DESCRIPTION_CACHE``, ``$XDG_CACHE_HOME`` or
+    """Where generated URDFs go: ``override``, else ``$CONTACT_DESCRIPTION_CACHE``, else ``$XDG_CACHE_HOME`` or
     ``~/.cache``, + ``contact_description``."""
-    if override is not None:
-        return Path(override)
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    base = Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache")
-    return base / "contact_description"
+    return Path(override) if override is not None else geometry_io.cache_dir("contact_description", env=CACHE_ENV)
 
 
 def _write_cached(name: str, xml: str, override: str | os.PathLike | None) -> Path:
@@ -305,19 +323,8 @@ def _write_cached(name: str, xml: str, override: str | os.PathLike | None) -> Pa
     # Content-addressed: concurrent processes never see a half-written file or one of another version.
     path = folder / f"{name}-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
     if not path.is_file() or path.read_text() != xml:
-        _atomic_write(path, xml)
+        geometry_io.atomic_write(path, xml)
     return path
-
-
-def _atomic_write(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_urdf(robot: RobotDescription, out_path: str | os.PathLike, relative_meshes: bool = False) -> Path:
@@ -329,5 +336,5 @@ def write_urdf(robot: RobotDescription, out_path: str | os.PathLike, relative_me
     if relative_meshes:
         element = assembly.relativize_meshes(assembly.from_xml(xml), out_path.parent)
         xml = "<?xml version='1.0' encoding='utf-8'?>\n" + ET.tostring(element, encoding="unicode") + "\n"
-    _atomic_write(out_path, xml)
+    geometry_io.atomic_write(out_path, xml)
     return out_path

@@ -21,7 +21,6 @@ import dataclasses
 import functools
 import hashlib
 import os
-import tempfile
 import xml.etree.ElementTree as ET
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -29,10 +28,13 @@ from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
-from scipy.spatial.transform import Rotation
 
 from contact_description import assembly
 from contact_description.paths import hand_config_dirs, urdf_path
+from contact_geometry import io as geometry_io
+from contact_geometry.config import load_yaml
+from contact_geometry.rotations import xyz_rpy_matrix
+from contact_geometry.sampling import farthest_point_indices
 
 COLLISION_SPACING_M = 0.008  # spacing of the points that stand for the hand's surface in penetration checks
 
@@ -153,12 +155,10 @@ def spec_from_dict(data: Mapping, where: str = "hand") -> HandSpec:
 def load_hand_specs(dirs: list[Path] | None = None) -> dict[str, HandSpec]:
     """Every hand model YAML (a mapping with ``fingers``) of ``dirs`` (default :func:`hand_config_dirs`), by name;
     earlier folders shadow later ones. Other YAMLs there (the drivers' bus configurations) are skipped."""
-    import yaml
-
     specs: dict[str, HandSpec] = {}
     for d in hand_config_dirs() if dirs is None else dirs:
         for path in sorted(Path(d).glob("*.yaml")) if Path(d).is_dir() else []:
-            data = yaml.safe_load(path.read_text())
+            data = load_yaml(path, "hand model", error=ValueError)
             if not isinstance(data, Mapping) or "fingers" not in data:
                 continue
             spec = spec_from_dict(data, str(path))
@@ -247,7 +247,7 @@ def hand_urdf_path(name: str, folder: str | os.PathLike | None = None) -> Path:
     xml = hand_urdf_xml(name)
     path = hands_cache(folder) / f"{name}-{hashlib.sha256(xml.encode()).hexdigest()[:16]}.urdf"
     if not path.is_file():
-        _atomic_write(path, xml.encode())
+        geometry_io.atomic_write(path, xml.encode())
     return path
 
 
@@ -256,9 +256,7 @@ CACHE_ENV = "CONTACT_NET_CACHE"  # the cache folder contact_net uses too (genera
 
 def cache_dir() -> Path:
     """``$CONTACT_NET_CACHE``, else ``$XDG_CACHE_HOME/contact_net``, else ``~/.cache/contact_net``."""
-    if os.environ.get(CACHE_ENV):
-        return Path(os.environ[CACHE_ENV])
-    return Path(os.environ.get("XDG_CACHE_HOME") or Path.home() / ".cache") / "contact_net"
+    return geometry_io.cache_dir("contact_net", env=CACHE_ENV)
 
 
 def hands_cache(folder: str | os.PathLike | None = None) -> Path:
@@ -266,27 +264,14 @@ def hands_cache(folder: str | os.PathLike | None = None) -> Path:
     return Path(folder) if folder is not None else cache_dir() / "hands"
 
 
-def _atomic_write(path: Path, data: bytes) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
-    try:
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-
-
 # ----------------------------------------------------------------------------------------- geometry
 
 
 def _origin(element: ET.Element | None) -> np.ndarray:
-    t = np.eye(4)
-    if element is not None:
-        t[:3, :3] = Rotation.from_euler("xyz", [float(v) for v in element.get("rpy", "0 0 0").split()]).as_matrix()
-        t[:3, 3] = [float(v) for v in element.get("xyz", "0 0 0").split()]
-    return t
+    if element is None:
+        return np.eye(4)
+    return xyz_rpy_matrix([float(v) for v in element.get("xyz", "0 0 0").split()],
+                          [float(v) for v in element.get("rpy", "0 0 0").split()])
 
 
 @functools.lru_cache(maxsize=64)
@@ -334,17 +319,13 @@ def link_visuals(urdf_xml: str) -> dict[str, list]:
 def _surface_points(meshes: list, spacing_m: float, seed: int) -> np.ndarray:
     """About one point per ``spacing_m``² of surface (16 to 160 per link), spread by farthest-point sampling of
     a denser area-weighted sample; deterministic."""
-    import open3d as o3d
     import trimesh
 
     mesh = trimesh.util.concatenate(meshes) if len(meshes) > 1 else meshes[0]
     count = int(np.clip(mesh.area / spacing_m**2, 16, 160))
     pts, _ = trimesh.sample.sample_surface(mesh, 8 * count, seed=seed)
     pts = np.ascontiguousarray(pts, dtype=np.float64)
-    # Farthest-point sampling from index 0 (Open3D); the picked points are copies of input points.
-    picked = np.asarray(o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
-                        .farthest_point_down_sample(count, 0).points)
-    return pts[cKDTree(pts).query(picked, k=1)[1]]
+    return pts[farthest_point_indices(pts, count, start=0)]
 
 
 # ------------------------------------------------------------------------------------------- models

@@ -6,14 +6,15 @@ made with this package's sensor model (:mod:`contact_net.core.surface`) from the
 from __future__ import annotations
 
 import hashlib
+import io
 import json
 import os
-import tempfile
-from pathlib import Path
 
 import numpy as np
 
 from contact_description.hands import HAND_NAMES, HAND_SPECS, Hand, hand_urdf_xml, hands_cache, load_hand
+from contact_geometry.io import atomic_write
+from contact_geometry.sampling import farthest_point_indices
 from contact_net.core import surface
 
 CLOUD_POINTS = 2048
@@ -37,15 +38,9 @@ def hand_cloud(name: str, n_points: int = CLOUD_POINTS, folder: str | os.PathLik
     if path.is_file():
         return np.load(path)
     cloud = _sample_hand_cloud(load_hand(name), n_points)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".npy")
-    os.close(fd)
-    try:
-        np.save(tmp, cloud)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    buf = io.BytesIO()
+    np.save(buf, cloud)
+    atomic_write(path, buf.getvalue())
     return cloud
 
 
@@ -74,5 +69,5 @@ def _sample_hand_cloud(hand: Hand, n_points: int) -> np.ndarray:
     if len(pts) > 8 * n_points:
         sub = np.sort(np.random.default_rng(1).choice(len(pts), 8 * n_points, replace=False))
         pts, normals = pts[sub], normals[sub]
-    idx = surface.farthest_point_sampling(pts, n_points, start=0)
+    idx = farthest_point_indices(pts, n_points, start=0)
     return np.concatenate([pts[idx], normals[idx]], axis=1).astype(np.float32)

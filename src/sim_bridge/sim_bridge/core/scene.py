@@ -24,7 +24,6 @@ from __future__ import annotations
 
 import math
 import os
-import time
 import types
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -34,6 +33,8 @@ from typing import Any
 import numpy as np
 
 from contact_common.errors import ContactError
+from contact_geometry.io import quiet_stdout
+from contact_geometry.rotations import matrix_to_pose, pose_matrix, rpy_to_matrix
 from sim_bridge.core import deformables, objects
 from sim_bridge.core.render_meshes import render_urdf
 from sim_bridge.core.scene_config import (
@@ -47,7 +48,6 @@ from sim_bridge.core.scene_config import (
     resolve_files,
 )
 from sim_bridge.core.scene_library import load_scene_config
-from sim_bridge.core.spatial import matrix_to_pose, pose_matrix, rpy_matrix
 
 # ---------------------------------------------------------------------------------------------------------------
 # The built scene
@@ -108,7 +108,6 @@ class Scene:
         self._objects: dict[str, SceneObject] = {}
         self._steps = 0
         self._slab: int | None = None  # a collision shape for measuring heights (_extreme_z)
-        self.build_time_s = 0.0
 
     # ------------------------------------------------------------------ basics
 
@@ -365,7 +364,6 @@ def build_scene(
 def _build(scene: Scene) -> None:
     import pybullet as p
 
-    t0 = time.perf_counter()
     cfg, client = scene.config, scene.client
     phys = cfg.physics
     p.resetSimulation(p.RESET_USE_DEFORMABLE_WORLD if cfg.deformable_world else 0, physicsClientId=client)
@@ -391,7 +389,6 @@ def _build(scene: Scene) -> None:
         _place_random_objects(scene, cfg.random_objects, random_rng)
     scene.step(round(phys.settle_s / phys.timestep_s))
     scene._steps = 0
-    scene.build_time_s = time.perf_counter() - t0
 
 
 def _support_top(scene: Scene, support: str) -> float:
@@ -439,7 +436,8 @@ def _place(scene: Scene, cfg: ObjectConfig, rng: np.random.Generator | None) -> 
         raise ContactError("INVALID_INPUT", f"{cfg.name}: the scene has no table")
     top = _support_top(scene, cfg.support)
     T = np.eye(4)
-    T[:3, :3] = rpy_matrix([0.0, 0.0, math.radians(cfg.jitter.yaw_deg) * u[2]]) @ rpy_matrix(np.radians(cfg.rpy_deg))
+    jitter = rpy_to_matrix([0.0, 0.0, math.radians(cfg.jitter.yaw_deg) * u[2]])
+    T[:3, :3] = jitter @ rpy_to_matrix(np.radians(cfg.rpy_deg))
     T[:2, 3] = np.asarray(cfg.xy) + cfg.jitter.xy_m * u[:2]
     T[2, 3] = top + cfg.z + 0.5  # clear of everything while its extent is measured
     obj = _load_object(scene, cfg, T)
@@ -530,7 +528,7 @@ def _load_urdf_file(
     pos, orn = matrix_to_pose(T)
     flags = p.URDF_USE_INERTIA_FROM_FILE if params.use_file_inertia else 0
     try:
-        with deformables.quiet_stdout():
+        with quiet_stdout():
             body = p.loadURDF(
                 str(render_urdf(params.file, scene.render_mesh_budget, scene.cache_dir)),
                 pos,
@@ -620,7 +618,7 @@ def _place_random_objects(scene: Scene, cfg: RandomObjectsConfig, rng: np.random
         while unique in scene.objects:
             unique, n = f"{name}_{n}", n + 1
         T = np.eye(4)
-        T[:3, :3] = rpy_matrix([0.0, 0.0, rng.uniform(-math.pi, math.pi) if cfg.random_yaw else 0.0])
+        T[:3, :3] = rpy_to_matrix([0.0, 0.0, rng.uniform(-math.pi, math.pi) if cfg.random_yaw else 0.0])
         T[:3, 3] = [0.0, 0.0, table.height_m + 1.0 + 0.5 * k]
         _load_object(scene, ObjectConfig(name=unique, type="urdf", params=UrdfParams(str(path), scale)), T)
         a, b = scene.aabb(unique)

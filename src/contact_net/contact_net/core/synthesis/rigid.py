@@ -43,7 +43,7 @@ from __future__ import annotations
 
 import functools
 import json
-from dataclasses import dataclass, fields
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -51,8 +51,10 @@ from scipy import sparse
 from scipy.spatial.transform import Rotation
 
 from contact_description.hands import load_hand, require_trainable, solve_finger_ik
+from contact_geometry.config import from_dict
+from contact_geometry.mass import hull_inertia
 from contact_net.core import surface
-from contact_net.core.example import MAX_CONTACTS, N_POINTS, Example, hull_inertia, physics_vector, rigid_motion
+from contact_net.core.example import MASS, MAX_CONTACTS, N_POINTS, Example, physics_vector, rigid_motion
 from contact_net.core.record import GenResult, Record
 from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
 from contact_net.core.synthesis.validate import RigidValidator
@@ -84,12 +86,7 @@ class RigidConfig:
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> RigidConfig:
-        values = dict(values or {})
-        names = {f.name for f in fields(cls)}
-        unknown = set(values) - names
-        if unknown:
-            raise KeyError(f"unknown rigid generation settings {sorted(unknown)}; known: {sorted(names)}")
-        return cls(**{k: tuple(v) if isinstance(v, list) else v for k, v in values.items()})
+        return from_dict(cls, values, "rigid generation settings")
 
 
 class _Rejected(Exception):
@@ -147,7 +144,7 @@ def _object_model(recipe_json: str, scale: float, cloud_seed: int) -> ObjectMode
 
         tree = cKDTree(points.astype(np.float64))
         spacing = float(np.median(tree.query(points, k=2)[0][:, 1]))
-        inertia = hull_inertia(points.astype(np.float64))
+        inertia = hull_inertia(points, MASS)
     return ObjectModel(recipe, scale, cloud_seed, mesh, scene, points, normals, region_id, adjacency, graph,
                        surface.heatmap_sigma(points), inertia, spacing, np.asarray(mesh.bounds), tree)
 

@@ -3,17 +3,14 @@
 from __future__ import annotations
 
 import contextlib
-import hashlib
 import math
-import os
-import sys
-from collections.abc import Iterator
 from pathlib import Path
 
 import numpy as np
 
-from contact_net.core.synthesis.dataset_format import atomic_write, cache_dir
+from contact_geometry.io import content_addressed_file
 from contact_net.core.synthesis.deformable.common import MIN_MOTION_M
+from contact_net.core.synthesis.objects import cache_dir
 
 TIMESTEP_S = 1.0 / 240.0
 
@@ -26,31 +23,9 @@ class Rejected(Exception):
         self.reason = reason
 
 
-@contextlib.contextmanager
-def quiet_stdout() -> Iterator[None]:
-    """Silence pybullet's C++ prints on soft-body loads (``Nodes: 125`` ...)."""
-    sys.stdout.flush()
-    try:
-        saved = os.dup(1)
-    except OSError:
-        yield
-        return
-    try:
-        with open(os.devnull, "wb") as devnull:
-            os.dup2(devnull.fileno(), 1)
-        yield
-    finally:
-        os.dup2(saved, 1)
-        os.close(saved)
-
-
 def cached_mesh_file(text: str, suffix: str) -> Path:
     """Write ``text`` to a content-addressed file under the cache (pybullet caches meshes by file name)."""
-    data = text.encode()
-    path = cache_dir() / "soft_meshes" / f"{hashlib.sha1(data).hexdigest()[:16]}{suffix}"
-    if not path.exists():
-        atomic_write(path, data)
-    return path
+    return content_addressed_file(cache_dir() / "soft_meshes", text, suffix)
 
 
 def obj_text(vertices: np.ndarray, faces: np.ndarray) -> str:
