@@ -45,10 +45,14 @@ def config_from_parameters(p: dict) -> PlannerConfig:
 
 
 def problem_from_request(request: Any) -> PlanningProblem:
-    """Request message → :class:`PlanningProblem`; frames must agree (no TF here), clouds must parse."""
+    """Request message → :class:`PlanningProblem`; the planning frame must be named and the parts' frames agree
+    with it (no TF here; a part with an empty frame is taken to be in it), clouds must parse."""
     frame = request.header.frame_id
+    if not frame.strip():
+        raise ContactError("UNKNOWN_FRAME", "header.frame_id is empty: name the planning frame every pose, bound "
+                           "and the obstacle cloud are in (e.g. 'world')")
     for name, header in (("obstacle_cloud", request.obstacle_cloud.header), ("waypoints", request.waypoints.header)):
-        if frame and header.frame_id and header.frame_id != frame:
+        if header.frame_id and header.frame_id != frame:
             raise ContactError("UNKNOWN_FRAME", f"{name} is in {header.frame_id!r} but the request plans in "
                                f"{frame!r}; transform it first")
     clouds = []
