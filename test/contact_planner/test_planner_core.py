@@ -335,11 +335,21 @@ def test_bad_inputs_are_refused_with_invalid_input(wall):
         "start outside the bounds": dict(start=np.r_[wall.start[:3] - [0, 0, 1.0], 0, 0, 0, 1]),
         "inverted bounds": dict(bounds_lo=wall.bounds_hi, bounds_hi=wall.bounds_lo),
         "negative budget": dict(planning_time_s=-1.0),
+        "a sub-0.1 mm output step (found by fuzzing: ~5e8 poses, out of memory)": dict(max_translation_step_m=1e-6),
+        "a sub-1e-4 rad output step": dict(max_rotation_step_rad=1e-9),
     }
     for name, kw in cases.items():
         err = bad(wall, **kw)
         assert err.code == invalid, name
         assert err.message, name
+
+
+def test_a_dense_trajectory_beyond_the_pose_cap_is_refused(wall, monkeypatch):
+    import contact_planner.core.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "MAX_DENSE_POSES", 10)
+    err = bad(wall, max_translation_step_m=1e-3, planning_time_s=5.0)
+    assert err.code == error_code("INVALID_INPUT") and "dense trajectory would have" in err.message
 
 
 def test_nan_scene_points_are_dropped_not_refused(wall):

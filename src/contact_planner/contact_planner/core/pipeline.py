@@ -17,6 +17,7 @@ Order of work for one request (all under one time budget):
 
 from __future__ import annotations
 
+import itertools
 import math
 import time
 from dataclasses import dataclass, field
@@ -26,7 +27,7 @@ import numpy as np
 from contact_common.errors import ContactError
 from contact_planner.core.collision import CollisionChecker, FclCollisionChecker, ObjectModel, SceneModel
 from contact_planner.core.deadline import Deadline
-from contact_planner.core.geometry import densify, rotation_angle
+from contact_planner.core.geometry import densify, rotation_angle, steps_for
 from contact_planner.core.motion import ClearanceMotionValidator, SampledMotionValidator
 from contact_planner.core.ompl_planner import GeodesicSetup, OmplSetup, seed_ompl
 from contact_planner.core.repair import repair_waypoint
@@ -34,6 +35,7 @@ from contact_planner.core.timing import MotionLimits, time_parameterize
 from contact_planner.core.validation import PlanningProblem, validate
 
 BACKENDS = ("grid", "fcl")
+MAX_DENSE_POSES = 200_000  # a longer dense trajectory is refused (its re-check alone would outlast any budget)
 
 
 @dataclass
@@ -164,8 +166,13 @@ class ObjectTrajectoryPlanner:
         search = _SegmentSearch(c, problem, obj, checker, validator)
         vertices, wp_vertex = search.connect_all(problem.start, repairs.poses, deadline)
 
-        dense, index = densify(np.asarray(vertices), problem.max_translation_step_m or c.default_translation_step_m,
-                               problem.max_rotation_step_rad or c.default_rotation_step_rad)
+        steps = (problem.max_translation_step_m or c.default_translation_step_m,
+                 problem.max_rotation_step_rad or c.default_rotation_step_rad)
+        count = 1 + sum(steps_for(a, b, *steps) for a, b in itertools.pairwise(vertices))
+        if count > MAX_DENSE_POSES:
+            raise ContactError("INVALID_INPUT", f"the dense trajectory would have {count} poses (at most "
+                               f"{MAX_DENSE_POSES}): ask for larger max_translation_step / max_rotation_step")
+        dense, index = densify(np.asarray(vertices), *steps)
         self._recheck(dense, obj, scene, validator)
         times = time_parameterize(dense, c.limits) if len(dense) > 1 else np.zeros(1)
         elapsed = deadline.elapsed()

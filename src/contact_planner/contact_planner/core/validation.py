@@ -22,6 +22,10 @@ import numpy as np
 from contact_common.errors import ContactError
 
 QUATERNION_NORM_TOLERANCE = 1e-3
+# The finest dense output a request may ask for (0 = the default): finer steps only multiply the poses (a request
+# of 1e-9 m asked for ~5e8 poses and ran the node out of memory).
+MIN_TRANSLATION_STEP_M = 1e-4
+MIN_ROTATION_STEP_RAD = 1e-4
 
 
 @dataclass
@@ -117,6 +121,12 @@ def validate(problem: PlanningProblem, *, max_repair_translation_m: float, allow
                         ("max_rotation_step", problem.max_rotation_step_rad)):
         if not (math.isfinite(value) and value >= 0):
             raise _fail(f"{name} must be a finite number ≥ 0 (0 = default), got {value}")
+    for name, value, floor, unit in (("max_translation_step", problem.max_translation_step_m, MIN_TRANSLATION_STEP_M,
+                                      "m"),
+                                     ("max_rotation_step", problem.max_rotation_step_rad, MIN_ROTATION_STEP_RAD,
+                                      "rad")):
+        if 0 < value < floor:
+            raise _fail(f"{name} must be 0 (default) or at least {floor:g} {unit}, got {value:g}")
 
     out = PlanningProblem(
         object_points=obj, start=start, waypoints=np.array(cleaned), scene_points=scene, bounds_lo=lo, bounds_hi=hi,
