@@ -215,3 +215,15 @@ def test_messages_round_trip_and_bad_images():
     assert np.allclose(normals, (0, 0, -1), atol=0.05)  # a plane facing the camera
     assert msg.header.stamp.nanosec == 5
     assert obj.size.x > 0.1 and obj.size.z >= 0.0
+
+
+def test_request_prompts_blank_only_is_refused_not_answered_for_the_standing_prompts():
+    from contact_common.errors import ContactError, error_code
+    from contact_perception.messages import request_prompts
+
+    assert request_prompts([], ["cup"]) == ["cup"]
+    assert request_prompts(["mug", " ", ""], ["cup"]) == ["mug"]
+    for blank in ([""], [" ", "\t"]):  # found by fuzzing: these were answered with the standing prompts' objects
+        with pytest.raises(ContactError) as info:
+            request_prompts(blank, ["cup"])
+        assert info.value.code == error_code("INVALID_INPUT") and "every prompt is blank" in info.value.message

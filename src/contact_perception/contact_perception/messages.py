@@ -91,3 +91,14 @@ def object_cloud_array(objects: Sequence[LabelledCloud], frame_id: str, stamp: A
         msg.size = Vector3(x=sx, y=sy, z=sz)
         out.objects.append(msg)
     return out
+
+
+def request_prompts(prompts: Sequence[str], standing: Sequence[str]) -> list[str]:
+    """A ``segment_objects`` request's prompts: none = the standing prompts; blank ones are dropped, and a request
+    of blank prompts only is refused (it would otherwise be answered, silently, for the standing prompts)."""
+    given = [str(x) for x in prompts]
+    kept = [x for x in given if x.strip()]
+    if given and not kept:
+        raise ContactError("INVALID_INPUT", f"every prompt is blank ({given!r}); send no prompts for the standing "
+                           f"prompts {list(standing)}")
+    return kept or list(standing)

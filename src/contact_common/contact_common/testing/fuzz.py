@@ -729,7 +729,7 @@ SRV = "contact_interfaces/srv/"
 
 TARGETS: tuple[Target, ...] = (
     Target("plan_object_trajectory", "planner", "service", SRV + "PlanObjectTrajectory", "/plan_object_trajectory",
-           plan_requests, plan_budget, plan_contract, examples=150),
+           plan_requests, plan_budget, plan_contract),
     Target("predict_contacts", "heatmap", "service", SRV + "PredictContacts", "/predict_contacts",
            contact_requests, lambda req: 10.0, contact_contract, examples=120),
     Target("segment_objects", "segmentation", "service", SRV + "SegmentObjects", "/segment_objects",

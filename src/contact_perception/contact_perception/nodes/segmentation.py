@@ -39,7 +39,7 @@ from contact_interfaces.srv import SegmentObjects
 from contact_perception.core.detectors import camera_pose, cloud_params, make_backend
 from contact_perception.core.pipeline import Perception
 from contact_perception.latest_frame import LatestFrame
-from contact_perception.messages import object_cloud_array
+from contact_perception.messages import object_cloud_array, request_prompts
 from contact_perception.nodes.segmentation_interface import INTERFACE, TOPICS
 
 
@@ -117,7 +117,7 @@ class SegmentationNode(Node):
     def _segment(self, request: Any, response: Any) -> str:
         if self.backend_error is not None:
             raise self.backend_error
-        prompts = [str(x) for x in request.prompts if str(x).strip()] or self.prompts
+        prompts = request_prompts(request.prompts, self.prompts)
         result = self.perception.run(self.latest.frame(), prompts, int(request.max_per_prompt) or 1)
         response.objects = object_cloud_array(result.objects, self.base_frame, self.latest.stamp)
         return result.message
