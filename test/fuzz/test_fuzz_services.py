@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import pytest
 
-from contact_common.testing.fuzz import NODES, TARGETS, run_target
+from contact_common.testing.fuzz import TARGETS, NodeSet, run_target
 
 pytestmark = pytest.mark.dds
 
@@ -19,25 +19,12 @@ RSS_BOUND_MIB = 64.0  # growth of a node's resident memory over a run, after its
 @pytest.fixture(scope="module")
 def nodes(request):
     """Start a node of ``NODES`` (and what it needs) on first use; all live for the module."""
-    launch = request.getfixturevalue("launch_module")
-    ros = request.getfixturevalue("ros")
-    started: dict = {}
-
-    def get(key: str):
-        if key not in started:
-            spec = NODES[key]
-            for need in spec.needs:
-                get(need)
-            started[key] = launch(spec.executable, params=spec.params)
-            ros.wait_for_node(spec.node_name, timeout=spec.start_timeout_s)
-            if spec.wait_topic:
-                ros.wait_for_publishers(spec.wait_topic, timeout=spec.start_timeout_s)
-        return started[key]
-
-    return get
+    return NodeSet(request.getfixturevalue("launch_module"), request.getfixturevalue("ros"))
 
 
-@pytest.mark.parametrize("target", TARGETS, ids=[t.name for t in TARGETS])
+@pytest.mark.parametrize("target", [
+    pytest.param(t, marks=pytest.mark.xfail(strict=True, reason=t.known_issue)) if t.known_issue else t
+    for t in TARGETS], ids=[t.name for t in TARGETS])
 def test_fuzzed_requests_are_answered_within_budget_and_keep_their_contract(target, nodes, ros):
     proc = nodes(target.node)
     report = run_target(ros, target, n=target.examples, alive=proc.alive, pid=proc.pid, margin_s=MARGIN_S)

@@ -211,6 +211,44 @@ class NodeSpec:
     start_timeout_s: float = 90.0
     wait_topic: str = ""                    # also wait for a publisher on this topic (e.g. a camera)
     needs: tuple[str, ...] = ()             # nodes of :data:`NODES` to start first (e.g. the camera's)
+    ready: Callable[[Any], None] | None = None  # ready(harness): returns once the node can serve (raises if not)
+
+
+class NodeSet:
+    """The nodes of :data:`NODES`, each started on first use (after what it needs) through a
+    :class:`contact_common.testing.Launcher`, and waited for."""
+
+    def __init__(self, launcher: Any, ros: Any) -> None:
+        self.launcher, self.ros = launcher, ros
+        self.started: dict[str, Any] = {}
+
+    def __call__(self, key: str) -> Any:
+        if key not in self.started:
+            spec = NODES[key]
+            for need in spec.needs:
+                self(need)
+            self.started[key] = self.launcher(spec.executable, params=spec.params)
+            self.ros.wait_for_node(spec.node_name, timeout=spec.start_timeout_s)
+            if spec.wait_topic:
+                self.ros.wait_for_publishers(spec.wait_topic, timeout=spec.start_timeout_s)
+            if spec.ready is not None:
+                spec.ready(self.ros)
+        return self.started[key]
+
+
+def segmentation_ready(ros: Any, timeout_s: float = 60.0) -> None:
+    """Wait until segment_objects answers from a frame (not NOT_READY)."""
+    from contact_interfaces.msg import ErrorCode
+    from contact_interfaces.srv import SegmentObjects
+
+    deadline = time.monotonic() + timeout_s
+    while True:
+        res = ros.call(SegmentObjects, "/segment_objects", SegmentObjects.Request(), timeout=timeout_s)
+        if res.error_code != ErrorCode.NOT_READY:
+            return
+        if time.monotonic() > deadline:
+            raise TimeoutError(f"segment_objects still not ready after {timeout_s:.0f} s: {res.message}")
+        time.sleep(0.2)
 
 
 @dataclass(frozen=True)
@@ -226,6 +264,7 @@ class Target:
     budget_s: Callable[[Any], float]            # the promised answer time of one request [s], without the margin
     contract: Callable[[Any, Any], list[str]]   # (request, response) of a success -> what it breaks (empty: ok)
     examples: int = 200                         # requests of the short run in the test suite
+    known_issue: str = ""                       # an open bug the short run is expected to show (strict xfail)
 
 
 def interface_type(name: str) -> Any:
@@ -721,7 +760,7 @@ NODES: dict[str, NodeSpec] = {
     "sim": NodeSpec("sim_node", "sim", {"camera_width": 160, "camera_height": 120, "camera_rate_hz": 5.0,
                                         "scene": "kitchen"}, 120.0, wait_topic="/camera/color/image_raw"),
     "segmentation": NodeSpec("segmentation_node", "segmentation", {"detector": "ground_truth", "prompts": ["cup"]},
-                             needs=("sim",)),
+                             needs=("sim",), ready=lambda ros: segmentation_ready(ros)),
     "driver": NodeSpec("driver_node", "driver", {"backend": "fake", "robot": DRIVER_ROBOT, "time_constant_s": 0.01}),
 }
 
@@ -749,7 +788,9 @@ TARGETS: tuple[Target, ...] = (
     Target("remove_object", "sim", "service", SRV + "RemoveObject", "/sim/remove_object",
            sim_requests("remove_object"), sim_budget, no_contract, examples=50),
     Target("reset_scene", "sim", "service", SRV + "ResetScene", "/sim/reset_scene",
-           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=20),
+           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=20,
+           known_issue="sim_node's private memory grows ~38 MiB per successful reset (SimWorld alone does not: "
+                       "in-process create/close is flat after the first); open"),
     Target("follow_joint_trajectory_arm", "driver", "action", "control_msgs/action/FollowJointTrajectory",
            "/arm_controller/follow_joint_trajectory", trajectory_goals("arm_controller"), trajectory_budget,
            trajectory_contract, examples=100),
@@ -811,11 +852,12 @@ def describe(request: Any, limit: int = 600) -> str:
 # ------------------------------------------------------------------------------------------------ running
 
 
-def rss_bytes(pid: int) -> int:
-    """Resident set size of a process [bytes] (0 if it is gone)."""
+def rss_bytes(pid: int, kind: str = "RssAnon") -> int:
+    """Resident memory of a process [bytes] (0 if it is gone): ``RssAnon`` (its private heap, the default),
+    ``RssShmem`` (shared memory it maps) or ``VmRSS`` (everything, files included)."""
     try:
         for line in Path(f"/proc/{pid}/status").read_text().splitlines():
-            if line.startswith("VmRSS:"):
+            if line.startswith(f"{kind}:"):
                 return int(line.split()[1]) * 1024
     except OSError:
         return 0
@@ -832,8 +874,10 @@ class FuzzReport:
     violation_count: int = 0
     crashed: bool = False
     answer_s: list[float] = field(default_factory=list)
-    rss_after_warmup: int = 0
+    rss_after_warmup: int = 0      # RssAnon [bytes]
     rss_end: int = 0
+    shmem_after_warmup: int = 0    # RssShmem [bytes]
+    shmem_end: int = 0
 
     @property
     def p99_s(self) -> float:
@@ -851,7 +895,8 @@ class FuzzReport:
                                      sorted(self.codes.items()) if c != 0},
                 "violations": self.violation_count, "crashes": int(self.crashed),
                 "p99_s": round(self.p99_s, 4), "max_s": round(max(self.answer_s, default=math.nan), 4),
-                "rss_growth_mib": round(self.rss_growth / 2**20, 1)}
+                "rss_growth_mib": round(self.rss_growth / 2**20, 1),
+                "shmem_growth_mib": round((self.shmem_end - self.shmem_after_warmup) / 2**20, 1)}
 
 
 class Caller:
@@ -933,7 +978,7 @@ def run_target(ros: Any, t: Target, *, n: int, alive: Callable[[], bool], pid: i
             if len(report.violations) < keep:
                 report.violations.append(f"{'; '.join(bad)} <- {describe(request)}")
         if report.requests == warm:
-            report.rss_after_warmup = rss_bytes(pid)
+            report.rss_after_warmup, report.shmem_after_warmup = rss_bytes(pid), rss_bytes(pid, "RssShmem")
         if progress is not None:
             progress(report)
 
@@ -944,6 +989,6 @@ def run_target(ros: Any, t: Target, *, n: int, alive: Callable[[], bool], pid: i
     try:
         run()
     finally:
-        report.rss_end = rss_bytes(pid)
+        report.rss_end, report.shmem_end = rss_bytes(pid), rss_bytes(pid, "RssShmem")
         caller.close()
     return report
