@@ -366,8 +366,10 @@ def plan_requests(draw: Any) -> Any:
 
 
 def plan_budget(req: Any) -> float:
+    """The request's planning_time (0: the node's default, 2 s); one the planner refuses (negative, non-finite,
+    over its 60 s cap) must be answered at once."""
     t = req.planning_time
-    return 2.0 if t == 0 else (t if math.isfinite(t) and t > 0 else 0.0)
+    return 2.0 if t == 0 else (t if math.isfinite(t) and 0 < t <= 60.0 else 0.0)
 
 
 def plan_contract(req: Any, res: Any) -> list[str]:

@@ -26,6 +26,9 @@ QUATERNION_NORM_TOLERANCE = 1e-3
 # of 1e-9 m asked for ~5e8 poses and ran the node out of memory).
 MIN_TRANSLATION_STEP_M = 1e-4
 MIN_ROTATION_STEP_RAD = 1e-4
+# The longest budget a request may ask for: the node serves one request at a time, so a request of 1e300 s for an
+# infeasible problem (found by fuzzing) held the planner, and every client behind it, for good.
+MAX_PLANNING_TIME_S = 60.0
 
 
 @dataclass
@@ -121,6 +124,8 @@ def validate(problem: PlanningProblem, *, max_repair_translation_m: float, allow
                         ("max_rotation_step", problem.max_rotation_step_rad)):
         if not (math.isfinite(value) and value >= 0):
             raise _fail(f"{name} must be a finite number ≥ 0 (0 = default), got {value}")
+    if problem.planning_time_s > MAX_PLANNING_TIME_S:
+        raise _fail(f"planning_time must be at most {MAX_PLANNING_TIME_S:g} s, got {problem.planning_time_s:g}")
     for name, value, floor, unit in (("max_translation_step", problem.max_translation_step_m, MIN_TRANSLATION_STEP_M,
                                       "m"),
                                      ("max_rotation_step", problem.max_rotation_step_rad, MIN_ROTATION_STEP_RAD,
