@@ -15,8 +15,10 @@ and max answer time, memory growth), the first violations, and a JSON last line.
 from __future__ import annotations
 
 import argparse
+import faulthandler
 import json
 import os
+import signal
 import sys
 import tempfile
 import time
@@ -54,6 +56,7 @@ def main() -> int:
     parser.add_argument("--seed", type=int, default=0, help="hypothesis seed (the same seed, the same requests)")
     parser.add_argument("--margin", type=float, default=3.0, help="seconds allowed on top of each budget")
     args = parser.parse_args()
+    faulthandler.register(signal.SIGUSR1, all_threads=True)  # kill -USR1 <pid>: where is it?
 
     targets = [t for t in TARGETS if args.only is None or t.name in args.only]
     domain, lock = claim_domain_id()

@@ -57,6 +57,7 @@ KEYS = {
     "coacd": "pip:coacd",
     "cvxpy": "pip:cvxpy",
     "threadpoolctl": "pip:threadpoolctl",
+    "hypothesis": "pip:hypothesis",
 }
 STDLIB = set(sys.stdlib_module_names)
 

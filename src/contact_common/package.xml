@@ -21,9 +21,15 @@
   <exec_depend>python3-ruamel.yaml</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
-  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): rosbags, lz4, backports-zstd -->
+  <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): rosbags, lz4, backports-zstd, hypothesis -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- contact_common.testing.fuzz (fixtures): the drivers' action and the robot groups it fuzzes -->
+  <test_depend>action_msgs</test_depend>
+  <test_depend>control_msgs</test_depend>
+  <test_depend>trajectory_msgs</test_depend>
+  <test_depend>contact_description</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

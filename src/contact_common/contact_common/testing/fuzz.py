@@ -289,19 +289,20 @@ def quat_of(pose: Any) -> np.ndarray:
 
 @functools.cache
 def planner_problems() -> tuple:
-    """Two seeded problems: the wall scene (needs a search) and free space over a table (a straight line)."""
-    from contact_planner.benchmarks.scenes import make_problem
-
-    wall = make_problem("wall", "box", 1, n_object_points=256, n_scene_points=4000)
+    """Two seeded problems [m, world frame]: a box carried over a table in free space (a straight line), and the
+    same box carried across a 0.4 m wall standing on the table (needs a search)."""
     rng = np.random.default_rng(5)
     table = np.c_[rng.uniform(-0.5, 0.5, (3000, 2)), np.full(3000, -0.01)]
     obj, _ = box_surface(rng, 256)
     free = dict(object_points=obj, scene_points=table, start=np.array([-0.1, 0.0, 0.2, 0, 0, 0, 1.0]),
                 waypoints=np.array([[0.1, 0.05, 0.25, 0, 0, 0.2588190451, 0.9659258263]]),
                 bounds_lo=np.array([-0.4, -0.4, 0.05]), bounds_hi=np.array([0.4, 0.4, 0.5]))
-    w = dict(object_points=wall.object_points, scene_points=wall.scene_points, start=wall.start,
-             waypoints=np.asarray(wall.waypoints).reshape(-1, 7), bounds_lo=wall.bounds_lo, bounds_hi=wall.bounds_hi)
-    return free, w
+    wall_points, _ = box_surface(rng, 3000, (0.02, 0.6, 0.4))
+    wall = dict(object_points=obj, scene_points=np.vstack([table, wall_points + np.array([0.0, 0.0, 0.2])]),
+                start=np.array([-0.25, 0.0, 0.15, 0, 0, 0, 1.0]),
+                waypoints=np.array([[0.25, 0.05, 0.15, 0, 0, 0, 1.0]]),
+                bounds_lo=np.array([-0.45, -0.45, 0.08]), bounds_hi=np.array([0.45, 0.45, 0.6]))
+    return free, wall
 
 
 def _plan_request(v: dict) -> Any:
