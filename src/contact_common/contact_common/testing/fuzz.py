@@ -742,13 +742,13 @@ def trajectory_goals(group: str) -> Callable[[], st.SearchStrategy]:
 
 
 def trajectory_budget(goal: Any) -> float:
-    """End of the trajectory + its goal-time tolerance (the driver's default 0.5 s where 0) [s]."""
+    """End of the trajectory + its goal-time tolerance (the driver's default, 1 s, where 0) [s]."""
     points = goal.trajectory.points
     end = 0.0
     for p in points:
         end = max(end, p.time_from_start.sec + p.time_from_start.nanosec * 1e-9)
     tol = goal.goal_time_tolerance.sec + goal.goal_time_tolerance.nanosec * 1e-9
-    return end + (tol if tol > 0 else 0.5)
+    return end + (tol if tol > 0 else 1.0)
 
 
 def trajectory_contract(goal: Any, result: Any) -> list[str]:
