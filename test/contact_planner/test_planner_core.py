@@ -338,6 +338,8 @@ def test_bad_inputs_are_refused_with_invalid_input(wall):
         "a sub-0.1 mm output step (found by fuzzing: ~5e8 poses, out of memory)": dict(max_translation_step_m=1e-6),
         "a sub-1e-4 rad output step": dict(max_rotation_step_rad=1e-9),
         "a budget over 60 s (found by fuzzing: 1e300 s held the node for good)": dict(planning_time_s=1e300),
+        "an object point 3e38 m away (found by fuzzing: the motion check never ended)": dict(
+            object_points=np.vstack([wall.object_points, [[3e38, 0.0, 0.0]]])),
     }
     for name, kw in cases.items():
         err = bad(wall, **kw)

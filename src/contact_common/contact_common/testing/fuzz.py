@@ -523,10 +523,13 @@ def segment_contract(req: Any, res: Any) -> list[str]:
 
     bad = []
     per = max(1, req.max_per_prompt)
-    if req.prompts and len(res.objects.objects) > per * len(req.prompts):
-        bad.append(f"{len(res.objects.objects)} objects for {len(req.prompts)} prompts × {per}")
+    asked = [p for p in req.prompts if p.strip()]
+    named = {p.strip() for p in asked} | set(asked)
+    specific = asked and "*" not in named  # "*" asks for every object found, each labelled with its name
+    if specific and len(res.objects.objects) > per * len(asked):
+        bad.append(f"{len(res.objects.objects)} objects for {len(asked)} prompts × {per}")
     for obj in res.objects.objects:
-        if req.prompts and obj.label not in req.prompts:
+        if specific and obj.label not in named:
             bad.append(f"object labelled {obj.label!r}, not one of the prompts")
         pts, normals = cloud_xyz_normals(obj.cloud)
         if pts.shape != (2048, 3) or not np.allclose(np.linalg.norm(normals, axis=1), 1.0, atol=1e-3):

@@ -29,6 +29,9 @@ MIN_ROTATION_STEP_RAD = 1e-4
 # The longest budget a request may ask for: the node serves one request at a time, so a request of 1e300 s for an
 # infeasible problem (found by fuzzing) held the planner, and every client behind it, for good.
 MAX_PLANNING_TIME_S = 60.0
+# The farthest an object point may be from the object frame's origin. Motion checks advance by clearance / object
+# radius: a single point at 3e38 m (found by fuzzing) made every step vanish and the check never ended.
+MAX_OBJECT_REACH_M = 5.0
 
 
 @dataclass
@@ -80,6 +83,10 @@ def validate(problem: PlanningProblem, *, max_repair_translation_m: float, allow
     bad = int((~np.isfinite(obj).all(axis=1)).sum())
     if bad:
         raise _fail(f"object_cloud has {bad} of {len(obj)} points that are NaN or infinite")
+    reach = float(np.linalg.norm(obj, axis=1).max())
+    if reach > MAX_OBJECT_REACH_M:
+        raise _fail(f"object_cloud reaches {reach:.4g} m from the object frame's origin (at most "
+                    f"{MAX_OBJECT_REACH_M:g} m): give it in metres, in the object's own frame")
 
     scene = np.asarray(problem.scene_points, dtype=np.float64)
     if scene.ndim != 2 or scene.shape[1] != 3:
