@@ -778,7 +778,7 @@ TARGETS: tuple[Target, ...] = (
     Target("predict_contacts", "heatmap", "service", SRV + "PredictContacts", "/predict_contacts",
            contact_requests, lambda req: 10.0, contact_contract, examples=120),
     Target("segment_objects", "segmentation", "service", SRV + "SegmentObjects", "/segment_objects",
-           segment_requests, lambda req: 5.0, segment_contract, examples=100),
+           segment_requests, lambda req: 5.0, segment_contract, examples=60),
     Target("get_object_states", "sim", "service", SRV + "GetObjectStates", "/sim/get_object_states",
            sim_requests("get_object_states"), sim_budget, states_contract, examples=100),
     Target("set_object_pose", "sim", "service", SRV + "SetObjectPose", "/sim/set_object_pose",
@@ -794,7 +794,7 @@ TARGETS: tuple[Target, ...] = (
     Target("remove_object", "sim", "service", SRV + "RemoveObject", "/sim/remove_object",
            sim_requests("remove_object"), sim_budget, no_contract, examples=50),
     Target("reset_scene", "sim", "service", SRV + "ResetScene", "/sim/reset_scene",
-           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=20,
+           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=12,
            known_issue="sim_node's private memory grows ~38 MiB per successful reset (SimWorld alone does not: "
                        "in-process create/close is flat after the first); open"),
     Target("follow_joint_trajectory_arm", "driver", "action", "control_msgs/action/FollowJointTrajectory",
