@@ -819,16 +819,21 @@ def target(name: str) -> Target:
 def violations(t: Target, request: Any, response: Any, elapsed_s: float, margin_s: float) -> list[str]:
     """What an answer breaks of the invariants in the module docstring (``response`` None: no answer)."""
     budget = t.budget_s(request)
+    cancelled = t.kind == "action" and response is not None and response[2]
+    if cancelled:  # the fuzzer cancelled it at its cap: it must then end within the margin
+        budget = ACTION_CAP_S
     if response is None:
         return [f"no answer within {budget + margin_s:.2f} s (budget {budget:.2f} s + margin {margin_s:.2f} s)"]
     bad = []
     if elapsed_s > budget + margin_s:
         bad.append(f"answered in {elapsed_s:.2f} s, budget {budget:.2f} s + margin {margin_s:.2f} s")
     if t.kind == "action":
-        status, result = response
+        status, result, _ = response
         from action_msgs.msg import GoalStatus
 
         ok = result.error_code == 0
+        if cancelled and status == GoalStatus.STATUS_CANCELED:
+            return bad  # a cancelled goal's error_code is not defined by control_msgs (JTC answers SUCCESSFUL)
         if ok != (status == GoalStatus.STATUS_SUCCEEDED):
             bad.append(f"error_code {result.error_code} with goal status {status}")
         if not ok and not result.error_string.strip():
@@ -905,10 +910,13 @@ class FuzzReport:
                 "shmem_growth_mib": round((self.shmem_end - self.shmem_after_warmup) / 2**20, 1)}
 
 
+ACTION_CAP_S = 20.0  # a goal whose budget is longer is cancelled after this long [s]
+
+
 class Caller:
     """One persistent client of a target on a :class:`contact_common.testing.RosHarness`."""
 
-    def __init__(self, ros: Any, t: Target, cap_s: float = 20.0) -> None:
+    def __init__(self, ros: Any, t: Target, cap_s: float = ACTION_CAP_S) -> None:
         self.ros, self.t, self.cap_s = ros, t, cap_s
         kind = interface_type(t.interface)
         self.client = ros.action_client(kind, t.endpoint) if t.kind == "action" else ros.client(kind, t.endpoint)
@@ -921,8 +929,8 @@ class Caller:
         self.ros.destroy(self.client)
 
     def ask(self, request: Any, margin_s: float) -> tuple[Any, float]:
-        """(answer or None, seconds). Actions answer ``(status, result)``; a goal whose budget is beyond the cap is
-        cancelled at the cap and must then end within the margin."""
+        """(answer or None, seconds). Actions answer ``(status, result, cancelled)``; a goal whose budget is beyond
+        the cap is cancelled at the cap and must then end within the margin."""
         budget = self.t.budget_s(request)
         t0 = time.monotonic()
         if self.t.kind == "service":
@@ -949,8 +957,8 @@ class Caller:
                 result = self.ros._wait_task(result_future, margin_s, "no result after a cancel")
             except TimeoutError:
                 return None, time.monotonic() - t0
-            return (result.status, result.result), budget  # cancelled: within its budget by construction
-        return (result.status, result.result), time.monotonic() - t0
+            return (result.status, result.result, True), time.monotonic() - t0
+        return (result.status, result.result, False), time.monotonic() - t0
 
 
 def run_target(ros: Any, t: Target, *, n: int, alive: Callable[[], bool], pid: int, margin_s: float = 2.0,
