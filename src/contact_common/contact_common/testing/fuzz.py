@@ -946,7 +946,7 @@ class Caller:
         if not handle.accepted:
             return None, time.monotonic() - t0
         result_future = self.ros.on_executor(handle.get_result_async, margin_s)
-        wait = min(budget, self.cap_s) + margin_s
+        wait = budget + margin_s if budget <= self.cap_s else self.cap_s  # beyond the cap: cancel at the cap
         try:
             result = self.ros._wait_task(result_future, wait, "no result")
         except TimeoutError:
