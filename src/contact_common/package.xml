@@ -25,6 +25,12 @@
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): rosbags, lz4, backports-zstd -->
 
   <test_depend>python3-pytest</test_depend>
+  <test_depend>python3-hypothesis</test_depend>
+  <!-- contact_common.testing.fuzz (fixtures): the drivers' action and the robot groups it fuzzes -->
+  <test_depend>action_msgs</test_depend>
+  <test_depend>control_msgs</test_depend>
+  <test_depend>trajectory_msgs</test_depend>
+  <test_depend>contact_description</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

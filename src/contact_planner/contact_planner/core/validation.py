@@ -22,6 +22,16 @@ import numpy as np
 from contact_common.errors import ContactError
 
 QUATERNION_NORM_TOLERANCE = 1e-3
+# The finest dense output a request may ask for (0 = the default): finer steps only multiply the poses (a request
+# of 1e-9 m asked for ~5e8 poses and ran the node out of memory).
+MIN_TRANSLATION_STEP_M = 1e-4
+MIN_ROTATION_STEP_RAD = 1e-4
+# The longest budget a request may ask for: the node serves one request at a time, so a request of 1e300 s for an
+# infeasible problem (found by fuzzing) held the planner, and every client behind it, for good.
+MAX_PLANNING_TIME_S = 60.0
+# The farthest an object point may be from the object frame's origin. Motion checks advance by clearance / object
+# radius: a single point at 3e38 m (found by fuzzing) made every step vanish and the check never ended.
+MAX_OBJECT_REACH_M = 5.0
 
 
 @dataclass
@@ -73,6 +83,10 @@ def validate(problem: PlanningProblem, *, max_repair_translation_m: float, allow
     bad = int((~np.isfinite(obj).all(axis=1)).sum())
     if bad:
         raise _fail(f"object_cloud has {bad} of {len(obj)} points that are NaN or infinite")
+    reach = float(np.linalg.norm(obj, axis=1).max())
+    if reach > MAX_OBJECT_REACH_M:
+        raise _fail(f"object_cloud reaches {reach:.4g} m from the object frame's origin (at most "
+                    f"{MAX_OBJECT_REACH_M:g} m): give it in metres, in the object's own frame")
 
     scene = np.asarray(problem.scene_points, dtype=np.float64)
     if scene.ndim != 2 or scene.shape[1] != 3:
@@ -117,6 +131,14 @@ def validate(problem: PlanningProblem, *, max_repair_translation_m: float, allow
                         ("max_rotation_step", problem.max_rotation_step_rad)):
         if not (math.isfinite(value) and value >= 0):
             raise _fail(f"{name} must be a finite number ≥ 0 (0 = default), got {value}")
+    if problem.planning_time_s > MAX_PLANNING_TIME_S:
+        raise _fail(f"planning_time must be at most {MAX_PLANNING_TIME_S:g} s, got {problem.planning_time_s:g}")
+    for name, value, floor, unit in (("max_translation_step", problem.max_translation_step_m, MIN_TRANSLATION_STEP_M,
+                                      "m"),
+                                     ("max_rotation_step", problem.max_rotation_step_rad, MIN_ROTATION_STEP_RAD,
+                                      "rad")):
+        if 0 < value < floor:
+            raise _fail(f"{name} must be 0 (default) or at least {floor:g} {unit}, got {value:g}")
 
     out = PlanningProblem(
         object_points=obj, start=start, waypoints=np.array(cleaned), scene_points=scene, bounds_lo=lo, bounds_hi=hi,
