@@ -10,7 +10,7 @@ import pinocchio as pin
 import pytest
 
 from contact_common.errors import ContactError, error_code
-from contact_description import assembly
+from contact_geometry.rotations import xyz_rpy_matrix
 from hand_controller.core.arm.ik import ArmKinematics, IKConfig
 
 ARMS = [("flexiv_leap", ""), ("movo", "left"), ("movo", "right")]
@@ -64,7 +64,7 @@ def test_other_joints_are_held(kin):
 def test_hand_root_and_mount_come_from_the_description(rizon):
     assert rizon.hand_root == "palm_lower" and rizon.hand_group == "hand_controller"
     mount = rizon.robot.mounts["flange_to_leap_palm"]
-    np.testing.assert_allclose(rizon.mount, assembly.transform(mount.xyz, mount.rpy), atol=1e-9)
+    np.testing.assert_allclose(rizon.mount, xyz_rpy_matrix(mount.xyz, mount.rpy), atol=1e-9)
     movo = ArmKinematics("movo", "right", IKConfig(self_collision_samples=0))
     assert movo.hand_root == "right_gripper_base_link" and movo.hand_group == "right_gripper_controller"
 
