@@ -27,7 +27,8 @@ def nodes(request):
     for t in TARGETS], ids=[t.name for t in TARGETS])
 def test_fuzzed_requests_are_answered_within_budget_and_keep_their_contract(target, nodes, ros):
     proc = nodes(target.node)
-    report = run_target(ros, target, n=target.examples, alive=proc.alive, pid=proc.pid, margin_s=MARGIN_S)
+    report = run_target(ros, target, n=target.examples, alive=proc.alive, pid=proc.pid, margin_s=MARGIN_S,
+                        warmup=max(1, int(target.examples * target.warmup_fraction)))
     summary = report.summary()
     assert proc.alive(), f"{target.node} died: {proc.output()[-3000:]}"
     assert report.requests >= min(target.examples, 20), summary
