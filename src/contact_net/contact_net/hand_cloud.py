@@ -73,7 +73,7 @@ def urdf_hand_cloud(urdf: str | Path, joints: dict[str, float] | None = None, n_
         raise ValueError(f"{urdf} has no visual geometry")
     mesh = trimesh.util.concatenate(meshes)
     pts, faces = trimesh.sample.sample_surface(mesh, 8 * n_points, seed=seed)
-    idx = farthest_point_indices(pts, n_points, start=0)
+    idx = np.sort(farthest_point_indices(pts, n_points, start=0))  # in the cloud's own order
     return np.concatenate([pts[idx], mesh.face_normals[faces][idx]], axis=1).astype(np.float32)
 
 

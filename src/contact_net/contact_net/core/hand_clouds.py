@@ -18,7 +18,7 @@ from contact_geometry.sampling import farthest_point_indices
 from contact_net.core import surface
 
 CLOUD_POINTS = 2048
-CLOUD_VERSION = 2  # bump when the sampling of hand clouds changes (invalidates the .npy caches)
+CLOUD_VERSION = 3  # bump when the sampling of hand clouds changes (invalidates the .npy caches)
 
 
 def hand_cloud(name: str, n_points: int = CLOUD_POINTS, folder: str | os.PathLike | None = None) -> np.ndarray:
@@ -69,5 +69,6 @@ def _sample_hand_cloud(hand: Hand, n_points: int) -> np.ndarray:
     if len(pts) > 8 * n_points:
         sub = np.sort(np.random.default_rng(1).choice(len(pts), 8 * n_points, replace=False))
         pts, normals = pts[sub], normals[sub]
-    idx = farthest_point_indices(pts, n_points, start=0)
+    # In the cloud's own order (as the shipped checkpoint was trained), not in the order of picking.
+    idx = np.sort(farthest_point_indices(pts, n_points, start=0))
     return np.concatenate([pts[idx], normals[idx]], axis=1).astype(np.float32)

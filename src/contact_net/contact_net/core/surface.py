@@ -138,7 +138,8 @@ def sample_surface(mesh, rng: np.random.Generator, n_points: int = N_POINTS, con
     if len(pts) > 8 * n_points:
         sub = np.sort(rng.choice(len(pts), 8 * n_points, replace=False))
         pts, normals = pts[sub], normals[sub]
-    idx = farthest_point_indices(pts, n_points, start=int(rng.integers(len(pts))))
+    # In the cloud's own order (as the stored training data was made), not in the order of picking.
+    idx = np.sort(farthest_point_indices(pts, n_points, start=int(rng.integers(len(pts)))))
     return pts[idx].astype(np.float32), normals[idx].astype(np.float32)
 
 
