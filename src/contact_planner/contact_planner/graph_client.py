@@ -43,6 +43,7 @@ from contact_common.conversions import (
     pose_to_matrix,
 )
 from contact_common.errors import code_name
+from contact_geometry.rotations import invert_transform, matrix_to_quaternion, rotation_angle, transform_points
 from contact_interfaces.action import ExecuteGrasp
 from contact_interfaces.srv import (
     DecomposeTask,
@@ -86,10 +87,6 @@ def _checked(response: Any, what: str) -> Any:
     if not response.success:
         raise StageFailure(code_name(response.error_code), f"{what}: {response.message}")
     return response
-
-
-def _rotation_angle(r: np.ndarray) -> float:
-    return float(np.arccos(np.clip((np.trace(r) - 1.0) / 2.0, -1.0, 1.0)))
 
 
 class GraphClient:
@@ -164,7 +161,7 @@ class GraphClient:
         obj = self._object(objects, subtask.object_id)
         points, normals = cloud_xyz_normals(obj.cloud)
         t_obj = pose_to_matrix(obj.pose)
-        local = (points - t_obj[:3, 3]) @ t_obj[:3, :3]
+        local = transform_points(invert_transform(t_obj), points)
         others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
         obstacles = np.concatenate(others) if others else np.zeros((0, 3), np.float32)
         if len(obstacles):  # what the object rests on or leans against is touching it, not in its way
@@ -190,7 +187,7 @@ class GraphClient:
         start = poses[0]
         end = next((p for p in poses if np.linalg.norm(p[:3, 3] - start[:3, 3]) >= self.config.motion_horizon_m),
                    poses[-1])
-        return matrix_to_pose(end @ np.linalg.inv(start))
+        return matrix_to_pose(end @ invert_transform(start))
 
     def predict(self, subtask: Any, objects: Any, plan: Any, timeout_s: float) -> Any:
         obj = plan["object"]
@@ -264,7 +261,7 @@ class GraphClient:
             # object carries along: compare the motion of both from their start.
             reached = pose_to_matrix(state)
             start_truth = self._start_truth.get(plan["object"].label, reached)
-            moved = reached @ np.linalg.inv(start_truth)
+            moved = reached @ invert_transform(start_truth)
             final = moved @ pose_to_matrix(plan["object"].pose)
         else:
             again = self._call("segment_objects", SegmentObjects.Request(prompts=[plan["object"].label]), timeout_s)
@@ -272,7 +269,7 @@ class GraphClient:
                 raise StageFailure("STAGE_FAILED", f"{plan['object'].label!r} is no longer seen")
             final = pose_to_matrix(again.objects.objects[0].pose)
         dist = float(np.linalg.norm(final[:3, 3] - goal[:3, 3]))
-        angle = _rotation_angle(final[:3, :3].T @ goal[:3, :3])
+        angle = float(rotation_angle(matrix_to_quaternion(final), matrix_to_quaternion(goal)))
         if dist > self.config.goal_tolerance_m or angle > self.config.goal_tolerance_rad:
             raise StageFailure("STAGE_FAILED", f"{plan['object'].label!r} ended {dist * 100:.1f} cm / "
                                                f"{np.degrees(angle):.1f} deg from its goal (tolerance "

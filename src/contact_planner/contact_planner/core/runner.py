@@ -198,8 +198,7 @@ class TaskRunner:
             code, message = "INTERNAL_ERROR", f"{type(exc).__name__}: {exc}"
         end = self.clock()
         ok = code == "SUCCESS"
-        detail: dict[str, Any] = {}
-        record = StageRecord(stage, index, start - t0, end - start, ok, code, message, detail)
+        record = StageRecord(stage, index, start - t0, end - start, ok, code, message)
         if ok:
             try:  # the report's view of a result never fails the task
                 record.detail = self.stages.describe(stage, result)
