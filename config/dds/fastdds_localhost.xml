@@ -46,5 +46,25 @@
         </builtin>
       </rtps>
     </participant>
+    <!--
+      Response writers of every service (and of an action's goal, cancel and result services). Before it
+      answers, rmw_fastrtps waits up to this writer's max_blocking_time for the client's response reader to be
+      matched, and drops the response ("client will not receive response") when it is not: the Fast DDS
+      default of 100 ms is shorter than discovery takes on a loaded 2-core machine, so a client that sent its
+      request as soon as wait_for_service / wait_for_server returned lost the answer (an action goal accepted
+      but never answered nor executed). 5 s covers discovery under load; the wait ends as soon as the reader
+      is matched, and a client that has gone away is not waited for.
+    -->
+    <data_writer profile_name="service">
+      <qos>
+        <reliability>
+          <kind>RELIABLE</kind>
+          <max_blocking_time>
+            <sec>5</sec>
+            <nanosec>0</nanosec>
+          </max_blocking_time>
+        </reliability>
+      </qos>
+    </data_writer>
   </profiles>
 </dds>

@@ -1,8 +1,10 @@
 """The test harness itself: isolation, cross-process matching, clean teardown."""
 
+import contextlib
 import os
 import subprocess
 import sys
+from pathlib import Path
 
 import pytest
 
@@ -57,22 +59,34 @@ def test_sigkilled_participant_leaves_no_shm_after_cleanup(ros, launch):
     from contact_common.testing import _paths_in_use, remove_stale_shm_files
 
     ros.subscribe(String, "chatter")
-    existing = set(fastdds_shm_files())
+    existing = shm_files_by_inode()
     proc = launch(sys.executable, "-c", TALKER)
     ros.wait_for_publishers("chatter")
     proc.send(signal.SIGKILL)
     proc.wait(10)
-    orphaned = set(fastdds_shm_files()) - existing
+    orphaned = set(shm_files_by_inode()) - set(existing)
     assert orphaned, "a SIGKILLed Fast DDS participant is expected to leave shared-memory files"
     remove_stale_shm_files()
     # Which call removed them does not matter (another test session's cleanup may run at the same
     # moment): what must hold is that none of the killed process's files is left unless in use.
-    assert orphaned - set(fastdds_shm_files()), "none of the killed process's files were removed"
+    # Files are told apart by inode: a live participant that still writes to the killed one's port
+    # until its lease expires re-creates the port's mutex (sem.fastrtps_port<N>_mutex) under the same
+    # name, a new file that is not the killed process's.
+    left = orphaned & set(shm_files_by_inode())
+    assert left != orphaned, "none of the killed process's files were removed"
     # What is left of them is still mapped by a live participant (this test process opens
     # the port segments of its peers); the session-end cleanup takes those.
     in_use = _paths_in_use()
-    for path in orphaned & set(fastdds_shm_files()):
+    for path, _inode in left:
         assert str(path) in in_use, path
+
+
+def shm_files_by_inode() -> set[tuple[Path, int]]:
+    found = set()
+    for path in fastdds_shm_files():
+        with contextlib.suppress(FileNotFoundError):
+            found.add((path, path.stat().st_ino))
+    return found
 
 
 # --------------------------------------------------------------------------- harness threading
