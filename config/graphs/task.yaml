@@ -21,6 +21,7 @@ nodes:
     parameters:
       detector: ground_truth        # the simulator's segmentation ids; geometric / open_vocab on a real camera
       publish_objects: false        # segment on request (segment_objects) only
+      completion: symmetric         # hidden halves completed: grasps from behind need the back of the object
   - name: task_decomposer
     package: contact_planner
     executable: task_decomposer_node

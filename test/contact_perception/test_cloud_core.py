@@ -248,3 +248,55 @@ def test_mask_to_cloud_reports_what_cannot_be_measured():
     cloud, _ = mask_to_cloud(frame, Region.from_mask(mask))
     assert cloud is not None and cloud.points.shape == (2048, 3)
     assert cloud.num_pixels == mask.sum() and 0 < cloud.num_valid <= mask.sum()
+
+
+# ----------------------------------------------------------------------------------------------- completion
+
+
+def test_symmetric_completion_adds_the_hidden_back_of_a_box():
+    from contact_perception.core.completion import seen_through
+
+    T = look_down(0.5, 45.0)  # looking towards +x: the box's -x face and top are seen, its +x face is hidden
+    depth, mask = render_box(T)
+    frame = make_frame(depth, T)
+    seen, _ = mask_to_cloud(frame, mask, CloudParams(num_points=128))
+    done, why = mask_to_cloud(frame, mask, CloudParams(num_points=128, completion="symmetric"))
+    assert done is not None, why
+    assert seen.num_valid > 200  # more visible points than samples: the completed cloud is sampled back
+    assert seen.num_completed == 0 and 30 < done.num_completed < 100
+    assert done.points.shape == (128, 3)
+    back = lambda c: (c.points[:, 0] > 0.645) & (c.normals[:, 0] > 0.9)  # noqa: E731 - on the +x face, facing +x
+    assert back(seen).sum() == 0 and back(done).sum() > 10
+    # Every completed point lies on the box (its turned copy of the front and top) ...
+    p = done.points
+    assert np.all((p[:, 0] > 0.546) & (p[:, 0] < 0.654) & (np.abs(p[:, 1]) < 0.034) & (p[:, 2] < 0.083))
+    # ... with an outward normal, and none of them where the camera sees through.
+    centre = np.array([0.6, 0.0, 0.04])
+    assert np.mean(((p - centre) * done.normals).sum(axis=1) > 0) > 0.97
+    assert not seen_through(p.astype(np.float64), depth, INTR, T, 0.01).any()
+    # The box and the pose are those of the visible cloud (its top spans the whole footprint).
+    assert np.allclose(done.size, seen.size, atol=0.004) and np.allclose(done.centroid, seen.centroid)
+
+
+def test_seen_through_is_what_lies_in_front_of_the_measured_depth():
+    from contact_perception.core.completion import seen_through
+
+    T = np.eye(4)  # camera = base frame, looking along +z at a wall 1 m away
+    depth = np.ones((H, W), np.float32)
+    depth[:, : W // 4] = np.nan  # no return on the left quarter
+    centre_ray = np.array([0.0, 0.0, 1.0])
+    left_ray = np.array([(0 - INTR.cx) / INTR.fx, 0.0, 1.0])
+    points = np.stack([0.5 * centre_ray,   # in front of the wall: the camera sees through it
+                       0.995 * centre_ray,  # within the margin
+                       1.5 * centre_ray,   # behind the wall: hidden
+                       0.5 * left_ray,     # on a pixel without depth: unknown
+                       (5.0, 0.0, 1.0),    # out of the image
+                       (0.0, 0.0, -1.0)])  # behind the camera
+    assert seen_through(points, depth, INTR, T, 0.01).tolist() == [True, False, False, False, False, False]
+
+
+def test_completion_is_checked():
+    with pytest.raises(ValueError, match="completion must be one of"):
+        CloudParams(completion="mirror_everything")
+    with pytest.raises(ValueError, match="needs an up_axis"):
+        CloudParams(completion="symmetric", up_axis=None)

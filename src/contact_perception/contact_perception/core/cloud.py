@@ -41,6 +41,7 @@ import numpy as np
 from contact_common.conversions import Intrinsics
 from contact_common.errors import ContactError
 from contact_geometry.sampling import farthest_point_indices
+from contact_perception.core.completion import COMPLETIONS, HalfTurn, footprint_axis, seen_through
 
 _SQRT2 = math.sqrt(2.0)
 
@@ -64,6 +65,8 @@ class CloudParams:
     max_points_before_sampling: int = 4096  # larger masks are thinned uniformly on the pixel grid before FPS
     support_ring_px: int = 6  # where to look for the surface an object stands on (box to its bottom); 0 = off
     support_gap_m: float = 0.04  # the largest hidden gap between an object's lowest visible point and its support
+    completion: str = "none"  # "symmetric": add the visible half turned 180° about the object's vertical axis
+    completion_margin_m: float = 0.01  # a completed point the camera sees through by more than this is dropped
     seed: int = 0
 
     def __post_init__(self) -> None:
@@ -73,6 +76,12 @@ class CloudParams:
             raise ValueError("edge_jump_m must be > 0, edge_erosion_px and outlier_std_ratio >= 0")
         if self.normal_radius_px < 1:
             raise ValueError("normal_radius_px must be at least 1")
+        if self.completion not in COMPLETIONS:
+            raise ValueError(f"completion must be one of {', '.join(COMPLETIONS)}, got {self.completion!r}")
+        if self.completion != "none" and self.up_axis is None:
+            raise ValueError("completion needs an up_axis (the symmetry axis is vertical)")
+        if not self.completion_margin_m >= 0:
+            raise ValueError(f"completion_margin_m must be >= 0, got {self.completion_margin_m}")
         if self.up_axis is not None:
             up = np.asarray(self.up_axis, dtype=float)
             if up.shape != (3,) or not np.isfinite(up).all() or np.linalg.norm(up) < 1e-9:
@@ -91,6 +100,7 @@ class ObjectCloudData:
     box_center: np.ndarray  # (3,) centre of that box in the base frame (a single view: not the centroid)
     num_pixels: int  # pixels in the mask
     num_valid: int  # points left after erosion, invalid depth and outlier removal
+    num_completed: int = 0  # points of ``points`` that are completed, not seen (CloudParams.completion)
 
     @property
     def pose(self) -> np.ndarray:
@@ -642,12 +652,22 @@ def mask_to_cloud(
         if at_idx is not idx:
             normals_cam, means_cam = normals_cam[idx], means_cam[idx]
         normals = normals_cam @ frame.T_base_camera[:3, :3].T.astype(np.float32)
+    points, normals = pts_base[idx].astype(np.float64), normals.astype(np.float64)
     with timer("frame"):
         # The box of the samples moved onto their local tangent planes: depth noise moves points off the surface
         # (along the viewing ray), and the extreme points of a noisy cloud are exactly those.
         at = pts_cam[idx]
-        on_plane = at - ((at - means_cam) * normals_cam).sum(axis=1, keepdims=True) * normals_cam
-        local = (frame.to_base(on_plane).astype(np.float64) - centroid) @ rot
+        on_plane = frame.to_base(at - ((at - means_cam) * normals_cam).sum(axis=1, keepdims=True) * normals_cam)
+        on_plane = on_plane.astype(np.float64)
+    num_completed = 0
+    if params.completion == "symmetric":
+        with timer("complete"):
+            local = (on_plane - centroid) @ rot
+            visible_center = centroid + rot @ ((local.min(axis=0) + local.max(axis=0)) / 2.0)
+            points, normals, on_plane, num_completed = _completed(frame, points, normals, on_plane,
+                                                                  footprint_axis(visible_center, up), params, rng)
+    with timer("frame"):
+        local = (on_plane - centroid) @ rot
         lo, hi = local.min(axis=0), local.max(axis=0)
         size = hi - lo
         box_center = centroid + rot @ ((lo + hi) / 2.0)
@@ -662,7 +682,7 @@ def mask_to_cloud(
                 box_center[2] -= (bottom - support) / 2.0
     return (
         ObjectCloudData(
-            points=np.ascontiguousarray(pts_base[idx], dtype=np.float32),
+            points=np.ascontiguousarray(points, dtype=np.float32),
             normals=np.ascontiguousarray(normals, dtype=np.float32),
             centroid=centroid,
             rotation=rot,
@@ -670,6 +690,21 @@ def mask_to_cloud(
             box_center=box_center,
             num_pixels=num_pixels,
             num_valid=len(pts_base),
+            num_completed=num_completed,
         ),
         "",
     )
+
+
+def _completed(frame: RgbdFrame, points: np.ndarray, normals: np.ndarray, on_plane: np.ndarray, turn: HalfTurn,
+               params: CloudParams, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
+    """The visible samples and their half-turned copies the camera does not see through (core.completion),
+    sampled back to ``params.num_points``: (points, normals, the points on their tangent planes, how many are
+    completed). The samples keep their order (visible first), as the visible cloud's do."""
+    turned = turn.points(points)
+    keep = ~seen_through(turned, frame.depth_m, frame.intrinsics, frame.T_base_camera, params.completion_margin_m)
+    all_points = np.concatenate([points, turned[keep]])
+    all_normals = np.concatenate([normals, turn.vectors(normals)[keep]])
+    all_on_plane = np.concatenate([on_plane, turn.points(on_plane)[keep]])
+    idx = np.sort(farthest_point_sample(all_points, params.num_points, rng))
+    return all_points[idx], all_normals[idx], all_on_plane[idx], int((idx >= len(points)).sum())

@@ -38,6 +38,7 @@ def cloud_params(p: Mapping[str, Any]) -> CloudParams:
         normal_radius_px=int(p["normal_radius_px"]),
         up_axis=up_axis(p),
         support_ring_px=int(p["support_ring_px"]),
+        completion=str(p["completion"]),
     )
 
 

@@ -28,6 +28,8 @@ INTERFACE = NodeInterface(
         Param("normal_radius_px", 3, "normals from (2r+1)^2-pixel windows"),
         Param("up_axis", [0.0, 0.0, 1.0], "up in base_frame: z of the object frame; one element = plain 3-D PCA"),
         Param("support_ring_px", 6, "ring around an object searched for its support (box to its bottom); 0 = off"),
+        Param("completion", "none", "symmetric: add the hidden half (visible half turned 180 deg about the vertical "
+                                    "axis, minus what the camera sees through); none = the visible surface only"),
         Param("link_parents", ["handle:door"], "ground_truth: child:parent links (parents are not in the table)"),
         Param("exclude_objects", ["robot", "pedestal", "floor"], "ground_truth: objects never returned"),
         Param("table_height_range_m", [-0.5, 0.5], "geometric: table height range in base_frame; one element = any"),
