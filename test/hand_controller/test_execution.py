@@ -260,3 +260,40 @@ def test_config_slower_velocity_scale_gives_slower_phases(rizon):
     vmax = np.array([rizon.kin.robot.limits[n].velocity for n in slow_pre.joint_names])
     assert np.all(np.abs(slow_pre.velocities) <= 0.25 * vmax + 1e-9)
     assert np.abs(fast_pre.velocities / vmax).max() > 0.25  # the fast plan does use more
+
+
+def test_execute_grasp_goal_carries_the_object_and_the_scene(rizon):
+    from contact_common.conversions import points_to_cloud
+
+    goal = ExecuteGrasp.Goal()
+    goal.header.frame_id = "base_link"
+    goal.palm_pose.orientation.w = 1.0
+    goal.object_start_pose.orientation.w = 1.0
+    assert execution_request_from_goal(goal).object_points is None  # empty clouds: not given
+    assert execution_request_from_goal(goal).scene_points is None
+    obj = np.random.default_rng(0).uniform(-0.03, 0.03, (50, 3)) + (0.5, 0.0, 0.05)
+    scene = np.random.default_rng(1).uniform(-0.3, 0.3, (80, 3))
+    goal.object_cloud = points_to_cloud(obj.astype(np.float32), "base_link")
+    goal.scene_cloud = points_to_cloud(scene.astype(np.float32), "")  # no frame: the goal's
+    core = execution_request_from_goal(goal)
+    np.testing.assert_allclose(core.object_points, obj, atol=1e-6)
+    np.testing.assert_allclose(core.scene_points, scene, atol=1e-6)
+    goal.scene_cloud.header.frame_id = "camera_color_optical_frame"
+    with pytest.raises(ContactError, match="scene_cloud is in") as err:
+        execution_request_from_goal(goal)
+    assert err.value.code == error_code("UNKNOWN_FRAME")
+
+
+def test_free_space_arm_goals_have_a_goal_tolerance(rizon):
+    from hand_controller.messages import ARM_GOAL_TOLERANCE_RAD, follow_joint_trajectory_goal
+
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    plan = rizon.plan(request, start_state(rizon))
+    for phase in plan.phases:
+        arm = follow_joint_trajectory_goal(phase, phase.arm).goal_tolerance
+        hand = follow_joint_trajectory_goal(phase, phase.hand).goal_tolerance
+        if phase.name in ("close", "follow"):  # in contact: the hand stops short; the arm is pushed
+            assert not len(arm) and [t.position for t in hand] == [-1.0] * len(phase.hand.joint_names)
+        else:  # an arm that stops short of a free-space goal fails in that phase
+            assert [t.position for t in arm] == [ARM_GOAL_TOLERANCE_RAD] * len(phase.arm.joint_names)
+            assert not len(hand)

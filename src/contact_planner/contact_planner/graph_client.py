@@ -12,7 +12,8 @@ plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud 
            the sub-task's waypoints
 predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``
 refine     ``refine_grasp`` (wbr_node) on the best proposal
-execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers
+execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers, clear of the other
+           objects (the scene cloud) and of the object on the way to it
 check      ``<sim>/get_object_states`` where the simulator runs (ground truth), else ``segment_objects`` again:
            the object within ``goal_tolerance_m`` / ``goal_tolerance_rad`` of the trajectory's end
 =========  ==============================================================================================
@@ -233,6 +234,12 @@ class GraphClient:
                                  object_trajectory=traj.trajectory, time_from_start=list(traj.time_from_start),
                                  dry_run=dry_run)
         goal.header = plan["object"].header
+        # What the arm must not hit: every other object as perceived (its support included), and the object
+        # itself on the way to the pre-grasp pose.
+        frame = plan["object"].header.frame_id
+        others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != plan["object"].id]
+        goal.object_cloud = points_to_cloud(plan["points"], frame)
+        goal.scene_cloud = points_to_cloud(np.concatenate(others) if others else np.zeros((0, 3), np.float32), frame)
 
         def feedback(msg: Any) -> None:
             if msg.feedback.phase not in ("", "plan") and not dry_run:

@@ -25,6 +25,7 @@ from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 from contact_common.conversions import (
     array_to_point_msgs,
     array_to_vector3_msgs,
+    cloud_to_points,
     cloud_xyz_normals,
     from_sequence,
     matrix_to_pose,
@@ -64,6 +65,19 @@ def execution_request_from_goal(goal: Any) -> GraspExecutionRequest:
     if len(set(names)) != len(names):
         raise ContactError("INVALID_INPUT", "hand_joints names a joint more than once")
     poses = pose_array_to_array(goal.object_trajectory) if goal.object_trajectory.poses else np.zeros((0, 7))
+    clouds = {}
+    for name in ("object_cloud", "scene_cloud"):
+        cloud = getattr(goal, name)
+        if not cloud.width * cloud.height:
+            clouds[name] = None
+            continue
+        if frame and cloud.header.frame_id and cloud.header.frame_id != frame:
+            raise ContactError("UNKNOWN_FRAME", f"{name} is in {cloud.header.frame_id!r} but the goal is in "
+                               f"{frame!r}; transform it first")
+        try:
+            clouds[name] = cloud_to_points(cloud).astype(np.float64)
+        except ValueError as exc:
+            raise ContactError("INVALID_INPUT", f"{name}: {exc}") from None
     return GraspExecutionRequest(
         robot=str(goal.robot),
         arm=str(goal.arm),
@@ -77,6 +91,8 @@ def execution_request_from_goal(goal: Any) -> GraspExecutionRequest:
         retreat_distance_m=float(goal.retreat_distance),
         dry_run=bool(goal.dry_run),
         frame_id=str(frame),
+        object_points=clouds["object_cloud"],
+        scene_points=clouds["scene_cloud"],
     )
 
 
@@ -88,12 +104,16 @@ def seconds_to_duration(t: float) -> Duration:
     return Duration(sec=int(sec), nanosec=nanosec)
 
 
+ARM_GOAL_TOLERANCE_RAD = 0.02  # goal position tolerance of the arm in pre_grasp, approach, release, retreat
+
+
 def follow_joint_trajectory_goal(phase: Phase, traj: JointTrajectoryData, *, time_offset_s: float = 0.0,
                                  with_efforts: bool = True) -> Any:
     """The ``FollowJointTrajectory`` goal of one controller's trajectory in a phase (the trajectory as
     :func:`joint_trajectory_message` makes it): the hand's goal in the
     grasping phases (``GRASPING_PHASES``) erases the goal position and stopped-velocity tolerances (-1) of its
-    joints, since fingers pressing on the object stop short of their targets and keep trembling."""
+    joints, since fingers pressing on the object stop short of their targets and keep trembling; the arm's goal in
+    the other phases has a position tolerance of ``ARM_GOAL_TOLERANCE_RAD`` per joint."""
     from control_msgs.action import FollowJointTrajectory
     from control_msgs.msg import JointTolerance
 
@@ -101,6 +121,10 @@ def follow_joint_trajectory_goal(phase: Phase, traj: JointTrajectoryData, *, tim
     goal = FollowJointTrajectory.Goal(trajectory=trajectory)
     if phase.name in GRASPING_PHASES and phase.hand is not None and traj is phase.hand:
         goal.goal_tolerance = [JointTolerance(name=n, position=-1.0, velocity=-1.0) for n in traj.joint_names]
+    elif phase.name not in GRASPING_PHASES and traj is phase.arm:
+        # A free-space arm motion that stops short (blocked by an obstacle) fails where it happened, not as an
+        # unreachable start of the next phase.
+        goal.goal_tolerance = [JointTolerance(name=n, position=ARM_GOAL_TOLERANCE_RAD) for n in traj.joint_names]
     return goal
 
 

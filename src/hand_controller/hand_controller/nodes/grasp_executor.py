@@ -1,7 +1,8 @@
 """grasp_executor_node: the ``execute_grasp`` action — a refined grasp and an object trajectory become the arm and
 hand trajectories of ``hand_controller.core.arm.execution``, run phase by phase on the drivers' actions.
 
-Start state: the latest ``joint_states``; collision scene: the latest ``scene_cloud`` (base frame, no object).
+Start state: the latest ``joint_states``; collision scene: the goal's ``scene_cloud``, else the latest ``scene_cloud``
+topic (base frame, no object); the goal's ``object_cloud`` is checked on the way to the pre-grasp pose.
 A phase sends the arm and hand trajectories together (times shifted by ``start_delay_s``), waits for both;
 ``dry_run`` returns them unsent. Position-controlled drivers: grasp torques go only with ``send_efforts``."""
 
@@ -110,7 +111,9 @@ class GraspExecutorNode(Node):
             planner = self.planner(request.arm)
             if not request.dry_run and not self.state:
                 raise ContactError("EXECUTION_FAILED", "no joint_states from the drivers yet")
-            plan = planner.plan(request, dict(self.state), self.scene, seed=int(self.p["seed"]))
+            scene = request.scene_points if request.scene_points is not None else self.scene
+            plan = planner.plan(request, dict(self.state), scene, seed=int(self.p["seed"]),
+                                object_points=request.object_points)
             fill_execution_result(result, plan, request.frame_id)
             if not request.dry_run:
                 t0 = time.monotonic()

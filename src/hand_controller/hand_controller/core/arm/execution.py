@@ -170,6 +170,8 @@ class GraspExecutionRequest:
     retreat_distance_m: float = 0.0
     dry_run: bool = False
     frame_id: str = ""
+    object_points: np.ndarray | None = None  # (N, 3) the object at its start pose, or None (not checked)
+    scene_points: np.ndarray | None = None   # (M, 3) obstacles, or None (the executor's own scene)
 
 
 def pose_to_matrix(pose: Sequence[float]) -> np.ndarray:
