@@ -80,3 +80,13 @@ def test_a_stage_failure_ends_the_task_with_its_code(ros, launch, tmp_path):
     assert not result.success and result.failed_stage == "refine 1"
     assert code_name(result.error_code) == "NO_FEASIBLE_GRASP"
     assert "execute 1" not in result.stages
+
+
+@pytest.mark.parametrize("unreachable", [1, 2])
+def test_a_grasp_the_arm_cannot_reach_is_replaced_by_the_next_proposal(ros, launch, tmp_path, unreachable):
+    result, _elapsed, _fb = run_task(ros, launch, tmp_path, fake_params={"unreachable": unreachable, "proposals": 2})
+    if unreachable == 1:  # the second proposal's grasp is reachable
+        assert result.success, result.message
+    else:
+        assert not result.success and result.failed_stage == "refine 1"
+        assert result.message.count("refined, but") == 2 and "collides" in result.message

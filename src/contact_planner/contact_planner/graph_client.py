@@ -10,8 +10,10 @@ decompose  ``decompose_task`` (task_decomposer_node)
 plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud in its own frame, the other
            objects as obstacles (less the points within ``support_clearance_m`` of the object: its support),
            the sub-task's waypoints
-predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``
-refine     ``refine_grasp`` (wbr_node) on the best proposal
+predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``, a whole
+           object touched no lower than ``contact_clearance_m`` above its lowest point
+refine     ``refine_grasp`` (wbr_node) on the best proposal whose grasp the arm can reach (an ``execute_grasp`` dry
+           run), the next one otherwise
 execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers, clear of the other
            objects (the scene cloud) and of the object on the way to it
 check      ``<sim>/get_object_states`` where the simulator runs (ground truth), else ``segment_objects`` again:
@@ -61,6 +63,10 @@ RETRY_S = 0.5  # pause between two asks of a service that is not ready yet
 HANDS = {"flexiv_leap": "leap_hand", "flexiv_allegro": "allegro_hand", "movo": "kg3_gripper"}
 
 
+# execute_grasp's answers for a grasp the arm cannot take the hand to: the next proposal is tried.
+UNREACHABLE_GRASP = ("ARM_UNREACHABLE", "IN_COLLISION", "TRAJECTORY_INFEASIBLE")
+
+
 @dataclass(frozen=True)
 class GraphClientConfig:
     robot: str = "flexiv_leap"
@@ -73,6 +79,10 @@ class GraphClientConfig:
     goal_tolerance_rad: float = 0.1745  # 10 degrees
     workspace_margin_m: float = 0.3  # planner bounds: the objects' bounding box grown by this
     support_clearance_m: float = 0.015  # obstacle points this close to the object at its start are its support
+    # A whole object standing on something is touched no lower than this above its lowest point: the fingers and
+    # the palm must fit between the contacts and the support (a LEAP fingertip link is ~3 cm across, its palm
+    # 4 cm thick). Objects under twice this height and parts (a handle) are not restricted.
+    contact_clearance_m: float = 0.05
 
 
 def _wait(future: Any, timeout_s: float, what: str) -> Any:
@@ -198,16 +208,20 @@ class GraphClient:
         req.header = obj.header
         req.object_cloud = obj.cloud
         req.target_pose_delta = self._motion_delta(plan["response"].trajectory)
+        height = plan["points"][:, 2] - plan["points"][:, 2].min()  # the base frame's z is up (REP 103)
+        if not subtask.part and height.max() > 2.0 * self.config.contact_clearance_m:
+            req.region_mask = (height >= self.config.contact_clearance_m).astype(np.uint8).tobytes()
         res = self._call("predict_contacts", req, timeout_s)
         if not res.heatmaps:
             raise StageFailure("NO_FEASIBLE_GRASP", "predict_contacts returned no proposal")
-        return {"points": plan["points"], "response": res}
+        return {"points": plan["points"], "response": res, "plan": plan}
 
     def refine(self, subtask: Any, objects: Any, contacts: Any, timeout_s: float) -> Any:
         plan_obj = self._object(objects, subtask.object_id)
         failures = []
         deadline = time.monotonic() + timeout_s
-        # Best proposal first; the next one when no grasp realises it.
+        # Best proposal first; the next one when no grasp realises it, or when the arm cannot take the hand to
+        # the grasp (an execute_grasp dry run: the wrench refinement knows the object, not the table under it).
         for i, proposal in enumerate(contacts["response"].heatmaps):
             left = deadline - time.monotonic()
             if left <= 0.1:
@@ -216,11 +230,22 @@ class GraphClient:
             req.header = plan_obj.header
             req.object_cloud = plan_obj.cloud
             try:
-                return {"proposal": proposal, "object": plan_obj, "response": self._call("refine_grasp", req, left)}
+                grasp = {"proposal": proposal, "object": plan_obj, "response": self._call("refine_grasp", req, left)}
             except StageFailure as exc:
                 if exc.code != "NO_FEASIBLE_GRASP":
                     raise
                 failures.append(f"proposal {i + 1}: {exc.message}")
+                continue
+            if "plan" not in contacts:
+                return grasp
+            try:
+                self.execute(subtask, objects, contacts["plan"], grasp, True, deadline - time.monotonic(),
+                             lambda: None)
+                return grasp
+            except StageFailure as exc:
+                if exc.code not in UNREACHABLE_GRASP:
+                    raise
+                failures.append(f"proposal {i + 1}: refined, but {exc.message}")
         raise StageFailure("NO_FEASIBLE_GRASP", "; ".join(failures) or f"no proposal refined within {timeout_s:g} s")
 
     def execute(self, subtask: Any, objects: Any, plan: Any, grasp: Any, dry_run: bool, timeout_s: float,

@@ -498,6 +498,11 @@ class GraspExecutionPlanner:
     def _trajectory(self, controller: str, names: tuple[str, ...], qs: np.ndarray, vmax: np.ndarray,
                     amax: np.ndarray, min_s: float, *, waypoints: bool = False) -> JointTrajectoryData:
         times, pos, vel, at = time_parameterise(qs, vmax, amax, self.config.grid_step_rad)
+        # The spline through waypoints on a joint limit (IK clamps to it) overshoots it by a hair between them.
+        limits = self.kin.robot.limits
+        lower = np.array([limits[n].lower if n in limits else -np.inf for n in names])
+        upper = np.array([limits[n].upper if n in limits else np.inf for n in names])
+        pos = np.clip(pos, lower, upper)
         duration = max(float(times[-1]), float(min_s), self.config.min_hold_s)
         if len(times) == 1:  # no motion: hold for the duration
             times, pos, vel = np.array([0.0, duration]), np.repeat(pos, 2, axis=0), np.zeros((2, len(names)))
