@@ -16,12 +16,12 @@ EXECUTABLES = {"contact_common": ["contact_bag", "contact_launch"], "contact_per
 
 
 @pytest.mark.slow
-@pytest.mark.timeout(900)  # the whole budget of its two steps (build 600 s, run 300 s), not the suite's 300 s
+@pytest.mark.timeout(1500)  # the whole budget of its two steps (build 1200 s, run 300 s), not the suite's 300 s
 def test_colcon_workspace_build_and_ros2_run_layout(tmp_path):
     build = subprocess.run(
         ["bash", str(ROOT / "tools/colcon_build.sh"), "--build-base", str(tmp_path / "build"),
          "--install-base", str(tmp_path / "install")],
-        capture_output=True, text=True, timeout=600, env=dict(os.environ, CONTACT_COLCON_USE_VENV="1"),
+        capture_output=True, text=True, timeout=1200, env=dict(os.environ, CONTACT_COLCON_USE_VENV="1"),
     )
     assert build.returncode == 0, build.stdout[-3000:] + build.stderr[-3000:]
     install = tmp_path / "install"

@@ -396,8 +396,10 @@ def test_output_resolution_is_the_requested_one(wall):
 
 
 def test_fcl_backend_plans_too(wall, recheck):
+    # FCL's checks are several times slower than the compiled ones: a budget that a loaded 2-core machine does not
+    # exhaust (the planner returns as soon as it has a path).
     result = ObjectTrajectoryPlanner(PlannerConfig(margin_m=MARGIN, collision_backend="fcl")).plan(
-        as_problem(wall, planning_time_s=10.0))
+        as_problem(wall, planning_time_s=40.0))
     assert recheck(result.poses, wall.object_points, wall.scene_points) >= MARGIN - 1e-9
 
 
