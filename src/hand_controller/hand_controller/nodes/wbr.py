@@ -24,8 +24,10 @@ from contact_common.node import (
     main_for,
     read_parameters,
 )
+from contact_description.hands import HAND_NAMES
 from contact_interfaces.srv import RefineGrasp
 from hand_controller.core.grasp.api import METHODS, refine_grasp
+from hand_controller.core.grasp.model import grasp_hand
 from hand_controller.messages import fill_grasp_response, grasp_request_from_message, grasp_summary
 
 INTERFACE = NodeInterface(
@@ -37,6 +39,7 @@ INTERFACE = NodeInterface(
         Param("friction", 0.5, "Coulomb friction of requests with friction 0"),
         Param("max_iterations", 100, "refinement iterations of requests with max_iterations 0"),
         Param("seed", 0, "seed of requests with seed < 0"),
+        Param("preload_hands", ["leap_hand"], "hand models built at start (seconds each), not in the first request"),
     ),
     services=(
         Endpoint("refine_grasp", "contact_interfaces/srv/RefineGrasp",
@@ -54,6 +57,11 @@ class WbrNode(Node):
         self.defaults = read_parameters(self, INTERFACE)
         if not self.defaults["friction"] > 0 or not 1 <= self.defaults["max_iterations"] <= 10_000:
             raise NodeStartError("friction must be > 0 and max_iterations in 1..10000")
+        for hand in self.defaults["preload_hands"]:
+            try:
+                grasp_hand(str(hand))
+            except KeyError:
+                raise NodeStartError(f"preload_hands: unknown hand {hand!r}; hands: {', '.join(HAND_NAMES)}") from None
         self.requests = 0
         serve = guarded_service(self._refine, self.get_logger(), label=lambda: f"request {self.requests}",
                                 lock=threading.Lock(), log_refusals=True, elapsed_field="solve_time")
