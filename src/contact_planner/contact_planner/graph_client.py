@@ -122,7 +122,7 @@ class GraphClient:
             self._clients["get_object_states"] = node.create_client(GetObjectStates, f"/{sim}/get_object_states",
                                                                     callback_group=group)
         self._execute = ActionClient(node, ExecuteGrasp, "execute_grasp", callback_group=group)
-        self._start_truth: dict[str, np.ndarray] = {}  # ground-truth poses before the task (remember_start)
+        self._start_truth: dict[str, np.ndarray] | None = None  # ground truth before the task (remember_start)
 
     # ------------------------------------------------------------------------------------------- plumbing
 
@@ -284,7 +284,7 @@ class GraphClient:
 
     def check(self, subtask: Any, objects: Any, plan: Any, timeout_s: float) -> Any:
         goal = pose_to_matrix(plan["response"].trajectory.poses[-1])
-        if "get_object_states" in self._clients:
+        if self._start_truth is not None:
             res = self._call("get_object_states", GetObjectStates.Request(names=[plan["object"].label]), timeout_s)
             if not res.objects:
                 raise StageFailure("UNKNOWN_OBJECT", f"the simulator has no object {plan['object'].label!r}")
@@ -309,16 +309,17 @@ class GraphClient:
                                                f"{np.degrees(self.config.goal_tolerance_rad):g} deg)")
         return {"distance_m": dist, "angle_rad": angle}
 
-    def remember_start(self, timeout_s: float = 5.0) -> None:
-        """Record the simulator's ground-truth poses before anything moves (for :meth:`check`); without a
-        simulator answering, :meth:`check` falls back to perception."""
+    def remember_start(self, timeout_s: float = 15.0) -> None:
+        """Record the simulator's ground-truth poses before anything moves (for :meth:`check`); when no simulator
+        answers (a real cell, or one still starting), this task's :meth:`check` falls back to perception — the
+        next task asks again."""
+        self._start_truth = None
         if "get_object_states" not in self._clients:
             return
         try:
             res = self._call("get_object_states", GetObjectStates.Request(), timeout_s)
         except (StageFailure, TimeoutError) as exc:
             self.node.get_logger().warning(f"no ground truth ({exc}); the outcome is checked by perception")
-            del self._clients["get_object_states"]
             return
         self._start_truth = {o.name: pose_to_matrix(o.pose) for o in res.objects}
 
