@@ -64,7 +64,7 @@ def trial(size, seed: int, args, planner: GraspExecutionPlanner, tmp: str) -> di
         yaw, request, plan, reasons = gl.choose_yaw(
             planner, res.palm_link_pose, dict(zip(res.joint_names, res.joint_positions, strict=True)), c0, pts,
             gl.table_cloud(args.robot_z, c0[:2, 3], size), dict(zip(world.joint_names, q0, strict=True)),
-            args.yaws, args.lift, args.shift)
+            args.yaws, args.lift, args.shift, res.joint_torques if args.torque_squeeze > 0 else ())
         if plan is None:
             return out | {"success": False, "failed": "plan", "reasons": reasons}
         out["yaw_deg"] = yaw
@@ -112,12 +112,15 @@ def main(argv=None) -> int:
     ap.add_argument("--shift", type=float, default=0.10)
     ap.add_argument("--preshape", type=float, default=gl.PRESHAPE_FRACTION, help="ExecutionConfig.preshape_fraction")
     ap.add_argument("--squeeze", type=float, default=gl.SQUEEZE_RAD, help="ExecutionConfig.squeeze_rad [rad]")
+    ap.add_argument("--torque-squeeze", type=float, default=gl.TORQUE_SQUEEZE_RAD,
+                    help="ExecutionConfig.torque_squeeze_rad [rad]; 0: the goal carries no torques (squeeze_rad)")
     ap.add_argument("--yaws", nargs="+", type=float, default=[270, 0, 90, 45, 135, 315, 180, 225])
     args = ap.parse_args(argv)
     import tempfile
 
     planner = GraspExecutionPlanner(ArmKinematics("flexiv_leap"),
-                                    ExecutionConfig(preshape_fraction=args.preshape, squeeze_rad=args.squeeze))
+                                    ExecutionConfig(preshape_fraction=args.preshape, squeeze_rad=args.squeeze,
+                                                    torque_squeeze_rad=args.torque_squeeze))
     trials = []
     with tempfile.TemporaryDirectory() as tmp:
         for s in args.sizes:

@@ -42,3 +42,23 @@ default_pose:
   # Open: the flat hand, URDF 0 for every joint (LEAP's motor 180 deg; zero_ticks 2048 in the Dynamixel config).
   hand_controller: {"0": 0.0, "1": 0.0, "2": 0.0, "3": 0.0, "4": 0.0, "5": 0.0, "6": 0.0, "7": 0.0,
                     "8": 0.0, "9": 0.0, "10": 0.0, "11": 0.0, "12": 0.0, "13": 0.0, "14": 0.0, "15": 0.0}
+
+# What the simulator needs beyond the URDF (sim_bridge.core.robot_physics; the real drivers never read it).
+sim:
+  effort_limits:
+    # The LEAP driver runs its XC330-M288-T motors in current-based position control at Goal Current 350 mA
+    # (config/hands/leap_hand_dynamixel.yaml). At the motor's stall figures (0.93 N m at 1.80 A, 5 V) that is a
+    # torque cap of 0.93 * 0.350 / 1.80 = 0.18 N m per joint, not the URDF's 0.95 N m stall rating: the
+    # simulated position servos push no harder than the real ones.
+    hand_controller: 0.18
+  link_dynamics:
+    # The URDF's fingertips are rigid 13.4 mm spheres: a point contact with pybullet's default friction 0.5
+    # (0.4 against the scenes' 0.8 objects, below the 0.5 refine_grasp assumes) and no torsional friction, so a
+    # box held at two tips spins about the line through them. A rubber-like pad instead: friction 1.0 (0.8
+    # against a 0.8 object, pybullet multiplies the two); spinning friction 3 mm, which pybullet combines with
+    # the object's friction to a torque limit of 0.003 * 0.8 = 2.4 mm per newton of normal force: the soft-
+    # finger limit (2/3) mu a N of a uniform-pressure patch of radius a = 4.5 mm.
+    index_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
+    middle_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
+    ring_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
+    thumb_tip: {lateral_friction: 1.0, spinning_friction: 0.003}

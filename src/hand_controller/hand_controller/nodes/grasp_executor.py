@@ -51,6 +51,7 @@ INTERFACE = NodeInterface(
         Param("send_efforts", False, "send the grasp torques as efforts (the position-controlled drivers refuse)"),
         Param("preshape_fraction", 0.0, "approach/release hand posture: open + fraction (grasp - open); 0 = open"),
         Param("squeeze_rad", 0.0, "close target beyond the refined joints towards the object [rad]"),
+        Param("torque_squeeze_rad", 0.0, "goals with joint_torques: close target this far along the torques [rad]"),
     ),
     subscriptions=(
         Endpoint("joint_states", "sensor_msgs/JointState", "the drivers' joints: the start state"),
@@ -71,8 +72,8 @@ class GraspExecutorNode(Node):
         super().__init__(INTERFACE.node_name)
         declare_parameters(self, INTERFACE)
         self.p = read_parameters(self, INTERFACE)
-        self.config = ExecutionConfig(**{k: float(self.p[k]) for k in ("velocity_scale", "arm_acceleration",
-                                                                       "preshape_fraction", "squeeze_rad")})
+        self.config = ExecutionConfig(**{k: float(self.p[k]) for k in (
+            "velocity_scale", "arm_acceleration", "preshape_fraction", "squeeze_rad", "torque_squeeze_rad")})
         self.planners: dict[str, GraspExecutionPlanner] = {}
         try:
             self.planner("")  # the robot loads (and fails) at start, not at the first goal
@@ -83,7 +84,8 @@ class GraspExecutorNode(Node):
         self.fjt_clients = {c: ActionClient(self, FollowJointTrajectory, f"{prefix}/{c}/follow_joint_trajectory"
                                         if prefix else f"{c}/follow_joint_trajectory")
                         for c in (*robot.end_effectors, *robot.fingertips)}
-        declared_subscription(self, INTERFACE, "joint_states", JointState, self._on_state)
+        declared_subscription(self, INTERFACE, "joint_states", JointState,
+                              lambda msg: self.state.update(zip(msg.name, msg.position, strict=False)))
         declared_subscription(self, INTERFACE, "scene_cloud", PointCloud2, self._on_scene)
         self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute)
 
@@ -91,9 +93,6 @@ class GraspExecutorNode(Node):
         if arm not in self.planners:
             self.planners[arm] = GraspExecutionPlanner(ArmKinematics(str(self.p["robot"]), arm), self.config)
         return self.planners[arm]
-
-    def _on_state(self, msg: JointState) -> None:
-        self.state.update(zip(msg.name, msg.position, strict=False))
 
     def _on_scene(self, msg: PointCloud2) -> None:
         try:

@@ -1,7 +1,9 @@
 """The simulated cell: a robot of ``config/robots`` in a scene of ``config/scenes``, in pybullet.
 
 ROS-free.  :class:`SimWorld` owns one pybullet client with the scene and the robot (fixed base,
-position-controlled joints with the URDF's effort limits as motor forces), a simulated clock,
+position-controlled joints with the URDF's effort limits as motor forces, or the lower caps of the real drivers
+and the links' contact parameters from the robot YAML's ``sim`` block, :mod:`sim_bridge.core.robot_physics`),
+a simulated clock,
 and a lock that every caller takes around pybullet calls (the physics loop, the drivers, the
 services run on different threads).  :class:`SimRobotBackend` is the robot's end of
 ``hand_controller.driver_interface.DriverInterface``, so the simulated arm and hand speak
@@ -25,6 +27,7 @@ import numpy as np
 from contact_common.errors import ContactError
 from hand_controller.core.backend import JointStateSample
 from sim_bridge.core.render_meshes import render_urdf
+from sim_bridge.core.robot_physics import load_robot_physics
 from sim_bridge.core.scene import build_scene, segmentation_value
 from sim_bridge.core.scene_config import SceneConfigError
 from sim_bridge.core.scene_library import SceneNotFoundError, load_scene_config
@@ -133,7 +136,13 @@ class SimWorld:
             raise ContactError("INTERNAL_ERROR", f"robot {self.spec.robot}: joints {missing} not in pybullet's model")
         self.joint_names = tuple(self.robot.joint_names)
         self._indices = [self.joint_index[n] for n in self.joint_names]
-        self._forces = [max(self.limits[n].effort, 1e-3) if n in self.limits else 50.0 for n in self.joint_names]
+        self.physics = load_robot_physics(self.robot, set(self.link_names.values()))
+        link_index = {name: j for j, name in self.link_names.items()}
+        for link, params in self.physics.link_dynamics.items():
+            p.changeDynamics(self.robot_id, link_index[link], physicsClientId=self.client, **params)
+        # Motor force caps: the URDF effort, or the real driver's lower cap (sim.effort_limits).
+        self._forces = [min(self.physics.effort_limits.get(n, np.inf),
+                            max(self.limits[n].effort, 1e-3) if n in self.limits else 50.0) for n in self.joint_names]
         start = {j: v for pose in self.robot.default_pose.values() for j, v in pose.items()}
         self._targets = np.array([start.get(n, self._home(n)) for n in self.joint_names], dtype=np.float64)
         for n, q in zip(self.joint_names, self._targets, strict=True):

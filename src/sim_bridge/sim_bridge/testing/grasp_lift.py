@@ -25,10 +25,13 @@ from hand_controller.core.arm.execution import (
 )
 
 TABLE_Z = 0.75  # the table top of the scene below [m, world]
-# What worked in pybullet (bench/grasp_lift.py): the fingers 70 % closed for the approach, the close target
-# 0.2 rad beyond the refined joints.
+# What works in pybullet (bench/grasp_lift.py): the fingers 70 % closed for the approach; the close target
+# 0.08 rad (largest joint) beyond the refined joints along the grasp torques τ = Jᵀ f (the box is carried at
+# 0.06-0.12 rad; below, the fingers press too little to lift it; above, the squeeze tips it over while closing);
+# SQUEEZE_RAD: the squeeze along pre-shape → grasp, for goals without torques.
 PRESHAPE_FRACTION = 0.7
 SQUEEZE_RAD = 0.2
+TORQUE_SQUEEZE_RAD = 0.08
 
 
 def scene_yaml(size: Sequence[float], mass_kg: float, x: float, spinning_friction: float = 0.0) -> str:
@@ -101,11 +104,12 @@ def yawed(T_base_box: np.ndarray, yaw_deg: float) -> np.ndarray:
 
 def choose_yaw(planner: GraspExecutionPlanner, palm_in_box: np.ndarray, hand_joints: dict[str, float],
                T_base_box: np.ndarray, points: np.ndarray, table: np.ndarray, state: dict[str, float],
-               yaws: Sequence[float], lift_m: float, shift_m: float
+               yaws: Sequence[float], lift_m: float, shift_m: float, joint_torques: Sequence[float] = ()
                ) -> tuple[float | None, GraspExecutionRequest | None, ExecutionPlan | None, list[str]]:
     """The first yaw of the cloud frame whose grasp the planner accepts (table as the scene, the box as the
     object cloud): ``(yaw, request, plan, reasons of the refused yaws)``. ``palm_in_box``: the refined palm link
-    pose in the box frame (refine_grasp's answer, cloud frame = box frame)."""
+    pose in the box frame (refine_grasp's answer, cloud frame = box frame); ``joint_torques``: the grasp's
+    τ = Jᵀ f in ``hand_joints`` order [N m], or empty."""
     reasons = []
     for yaw in yaws:
         # The box is symmetric: the same grasp on the box turned by yaw is the grasp in the yawed cloud frame.
@@ -113,7 +117,7 @@ def choose_yaw(planner: GraspExecutionPlanner, palm_in_box: np.ndarray, hand_joi
         poses, times = object_trajectory(T, lift_m, shift_m)
         request = GraspExecutionRequest(
             robot=planner.kin.robot.name, arm="", palm_pose=matrix_to_pose(T @ palm_in_box), hand_joints=hand_joints,
-            joint_torques=np.zeros(0), object_start_pose=matrix_to_pose(T), object_trajectory=poses,
+            joint_torques=np.asarray(joint_torques, dtype=float), object_start_pose=matrix_to_pose(T), object_trajectory=poses,
             time_from_start=times, frame_id="base_link")
         try:
             plan = planner.plan(request, state, table, object_points=(T[:3, :3] @ points.T).T + T[:3, 3])

@@ -20,8 +20,8 @@ Phases:
    motion planner; a blocked line is ``IN_COLLISION``); hand: to its pre-shape (``preshape_fraction`` of the way
    from the open pose to the grasp; approach, release and retreat use it too).
 2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: pre-shape.
-3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object), the
-   torques (``joint_torques``, when given) as the efforts of the last point; arm: holds.
+3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object, or by
+   ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when given) as the efforts of the last point; arm: holds.
 4. ``follow`` — arm: IK of ``T_object(t) · T_object(start)⁻¹ · T_palm`` (the grasp held fixed relative to the
    object) at every object pose, each solve seeded by the previous solution (one seed: the arm stays on one
    branch), consecutive solutions at most ``max_joint_step_rad`` apart; hand: holds the grasp and its efforts. An
@@ -92,6 +92,12 @@ class ExecutionConfig:
     # per joint [rad]: refined fingertips only touch the surface, so position-controlled fingers commanded exactly
     # there press with (almost) no force; commanded slightly inside the object they squeeze it.
     squeeze_rad: float = 0.0
+    # With the grasp's joint torques in the request (refine_grasp's τ = Jᵀ f) and this > 0, the close target lies
+    # instead torque_squeeze_rad · τ / max|τ| beyond the refined joints: a blocked finger whose stiff position loop
+    # is commanded Δq ∝ τ presses with joint torques ∝ τ, i.e. along its refined contact force (the force
+    # distribution the refinement balanced), where a squeeze along pre-shape → grasp pushes each finger by its
+    # own travel and may leave one off the object. Capped by the drivers' torque limits.
+    torque_squeeze_rad: float = 0.0
 
 
 @dataclass(frozen=True)
@@ -361,7 +367,7 @@ class GraspExecutionPlanner:
         # Approach, solved backwards from the grasp (same IK branch), the hand open.
         q_grasp_open = grasp.q.copy()
         preshape = self.preshape(hand_q)
-        close_q = self.squeezed(hand_q, preshape)
+        close_q = self.squeezed(hand_q, preshape, efforts)
         q_grasp_open[self._hand_iq] = preshape
         pre_palm = self._offset(palm, -approach_d, direction)
         approach = self._cartesian("approach (counted from the grasp)", palm, pre_palm, q_grasp_open)[::-1]
@@ -410,18 +416,23 @@ class GraspExecutionPlanner:
         """The approach / release posture of a grasp (``ExecutionConfig.preshape_fraction``)."""
         return self.open_hand + self.config.preshape_fraction * (np.asarray(hand_q, dtype=float) - self.open_hand)
 
-    def squeezed(self, hand_q: np.ndarray, preshape: np.ndarray) -> np.ndarray:
-        """The close target: ``hand_q`` moved on along pre-shape → grasp by ``squeeze_rad`` (largest joint change),
-        within the joint limits."""
+    def squeezed(self, hand_q: np.ndarray, preshape: np.ndarray, torques: np.ndarray | None = None) -> np.ndarray:
+        """The close target, within the joint limits: with ``torques`` (hand joint order, N m) and
+        ``torque_squeeze_rad`` > 0, ``hand_q`` + ``torque_squeeze_rad`` · τ / max|τ|; otherwise ``hand_q`` moved
+        on along pre-shape → grasp by ``squeeze_rad`` (largest joint change)."""
         hand_q = np.asarray(hand_q, dtype=float)
-        step = hand_q - preshape
+        cfg = self.config
+        if torques is not None and cfg.torque_squeeze_rad > 0.0 and float(np.abs(torques).max()) > 1e-9:
+            step, size = np.asarray(torques, dtype=float), cfg.torque_squeeze_rad
+        else:
+            step, size = hand_q - preshape, cfg.squeeze_rad
         span = float(np.abs(step).max())
-        if self.config.squeeze_rad <= 0.0 or span < 1e-9:
+        if size <= 0.0 or span < 1e-9:
             return hand_q.copy()
         limits = self.kin.robot.limits
         lo = np.array([limits[n].lower for n in self.kin.hand_joint_names])
         hi = np.array([limits[n].upper for n in self.kin.hand_joint_names])
-        return np.clip(hand_q + self.config.squeeze_rad * step / span, lo, hi)
+        return np.clip(hand_q + size * step / span, lo, hi)
 
     @staticmethod
     def _offset(palm: np.ndarray, distance: float, direction_palm: np.ndarray) -> np.ndarray:
