@@ -3,7 +3,8 @@
 ground-truth pose from ``get_object_states`` and its cloud from its known geometry (box frame, with normals),
 asks ``refine_grasp`` for a thumb-opposition grasp holding the box's weight, chooses the cloud frame's yaw the
 arm can execute (sim_bridge.testing.grasp_lift: the table as the scene, the box as the object), sends
-``execute_grasp`` (not a dry run) with a 10 cm lift then 10 cm sideways, and samples the box during execution.
+``execute_grasp`` (not a dry run, with the refined joint torques, so the close target lies along them) with a
+10 cm lift then 10 cm sideways, and samples the box during execution.
 
 "Ends" means the end of the follow phase (the first sample after the executor reports it done): the release
 phase opens the hand and drops the box by design, so the pose after the release says nothing about the carry.
@@ -67,7 +68,7 @@ def carried(request, tmp_path_factory):
     wbr = launch(sys.executable, "-m", "hand_controller.nodes.wbr", remap=ns)
     executor = launch(sys.executable, "-m", "hand_controller.nodes.grasp_executor", remap=ns,
                       params={"robot": "flexiv_leap", "start_delay_s": 0.1, "preshape_fraction": gl.PRESHAPE_FRACTION,
-                              "squeeze_rad": gl.SQUEEZE_RAD})
+                              "squeeze_rad": gl.SQUEEZE_RAD, "torque_squeeze_rad": gl.TORQUE_SQUEEZE_RAD})
     logs = lambda: sim.output()[-3000:] + wbr.output()[-2000:] + executor.output()[-3000:]  # noqa: E731
     client = ros.action_client(ExecuteGrasp, f"{NS}/execute_grasp")
     assert client.wait_for_server(timeout_sec=120.0), logs()
@@ -86,11 +87,12 @@ def carried(request, tmp_path_factory):
     msg = states.wait_for(1, 30.0)[-1]
     ros.unsubscribe(states)
     planner = GraspExecutionPlanner(ArmKinematics("flexiv_leap"), ExecutionConfig(
-        preshape_fraction=gl.PRESHAPE_FRACTION, squeeze_rad=gl.SQUEEZE_RAD))
+        preshape_fraction=gl.PRESHAPE_FRACTION, squeeze_rad=gl.SQUEEZE_RAD, torque_squeeze_rad=gl.TORQUE_SQUEEZE_RAD))
     table = gl.table_cloud(DEFAULT_MOUNTS["flexiv_leap"]["xyz"][2], c0[:2, 3], SIZE)
     joints = dict(zip(res.hand_joints.name, res.hand_joints.position, strict=True))
     yaw, plan_req, plan, reasons = gl.choose_yaw(planner, pose_to_matrix(res.palm_pose), joints, c0, pts, table,
-                                                 dict(zip(msg.name, msg.position, strict=False)), YAWS, LIFT, SHIFT)
+                                                 dict(zip(msg.name, msg.position, strict=False)), YAWS, LIFT, SHIFT,
+                                                 res.joint_torques)
     assert plan is not None, "\n".join(reasons)
 
     # The executor plans against the same table (its scene_cloud), so it finds the plan checked here.
@@ -102,7 +104,7 @@ def carried(request, tmp_path_factory):
         pub.publish(points_to_cloud(table, "base_link"))
         time.sleep(0.2)
 
-    goal = ExecuteGrasp.Goal(robot="flexiv_leap", dry_run=False, joint_torques=[])
+    goal = ExecuteGrasp.Goal(robot="flexiv_leap", dry_run=False, joint_torques=list(res.joint_torques))
     goal.header.frame_id = "base_link"
     goal.palm_pose = matrix_to_pose(gl.yawed(c0, yaw) @ pose_to_matrix(res.palm_pose))
     goal.hand_joints = res.hand_joints
@@ -140,18 +142,7 @@ def test_the_box_is_lifted_while_grasped(carried):
     assert rises and max(rises) >= 0.8 * LIFT, f"the box rose at most {max(rises, default=0.0):.3f} m of {LIFT} m"
 
 
-@pytest.mark.xfail(strict=True, reason="not met yet: the box tilts ~10 deg while the position-controlled fingers "
-                   "close and pivots in the grasp while carried (bench/grasp_lift.py: 1.1 cm / 23 deg; across "
-                   "processes 2.6 cm / > 10 deg); see the hand_controller README")
 def test_the_box_ends_within_2_cm_and_10_deg_of_the_goal(carried):
     _, _, follow_end, plan_req, _, _ = carried
     err, angle = gl.pose_error(follow_end, plan_req.object_trajectory[-1])
     assert err <= 0.02 and angle <= 10.0, f"the box ends {err * 100:.1f} cm / {angle:.1f} deg from the goal"
-
-
-def test_the_box_is_carried_towards_the_goal(carried):
-    """What holds now: at the end of the follow phase the box is within 5 cm of the goal (it started
-    14 cm away: 10 cm down, 10 cm aside) and at least half the lift above where it started."""
-    _, _, follow_end, plan_req, start, _ = carried
-    err, _ = gl.pose_error(follow_end, plan_req.object_trajectory[-1])
-    assert err <= 0.05 and follow_end[2, 3] - start[2, 3] >= 0.5 * LIFT, f"the box ends {err * 100:.1f} cm away"

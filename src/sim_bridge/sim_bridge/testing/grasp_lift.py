@@ -117,8 +117,8 @@ def choose_yaw(planner: GraspExecutionPlanner, palm_in_box: np.ndarray, hand_joi
         poses, times = object_trajectory(T, lift_m, shift_m)
         request = GraspExecutionRequest(
             robot=planner.kin.robot.name, arm="", palm_pose=matrix_to_pose(T @ palm_in_box), hand_joints=hand_joints,
-            joint_torques=np.asarray(joint_torques, dtype=float), object_start_pose=matrix_to_pose(T), object_trajectory=poses,
-            time_from_start=times, frame_id="base_link")
+            joint_torques=np.asarray(joint_torques, dtype=float), object_start_pose=matrix_to_pose(T),
+            object_trajectory=poses, time_from_start=times, frame_id="base_link")
         try:
             plan = planner.plan(request, state, table, object_points=(T[:3, :3] @ points.T).T + T[:3, 3])
             return float(yaw), request, plan, reasons

@@ -21,7 +21,8 @@ Phases:
    from the open pose to the grasp; approach, release and retreat use it too).
 2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: pre-shape.
 3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object, or by
-   ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when given) as the efforts of the last point; arm: holds.
+   ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when
+   given) as the efforts of the last point; arm: holds.
 4. ``follow`` — arm: IK of ``T_object(t) · T_object(start)⁻¹ · T_palm`` (the grasp held fixed relative to the
    object) at every object pose, each solve seeded by the previous solution (one seed: the arm stays on one
    branch), consecutive solutions at most ``max_joint_step_rad`` apart; hand: holds the grasp and its efforts. An
