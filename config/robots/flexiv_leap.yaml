@@ -54,11 +54,12 @@ sim:
   link_dynamics:
     # The URDF's fingertips are rigid 13.4 mm spheres: a point contact with pybullet's default friction 0.5
     # (0.4 against the scenes' 0.8 objects, below the 0.5 refine_grasp assumes) and no torsional friction, so a
-    # box held at two tips spins about the line through them. A rubber-like pad instead: friction 1.0 (0.8
-    # against a 0.8 object, pybullet multiplies the two); spinning friction 3 mm, which pybullet combines with
-    # the object's friction to a torque limit of 0.003 * 0.8 = 2.4 mm per newton of normal force: the soft-
-    # finger limit (2/3) mu a N of a uniform-pressure patch of radius a = 4.5 mm.
-    index_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
-    middle_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
-    ring_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
-    thumb_tip: {lateral_friction: 1.0, spinning_friction: 0.003}
+    # box held at two tips spins about the line through them. The real tips are pads that flatten against a
+    # face: friction 1.0 of a rubber-like pad (0.8 against a 0.8 object, pybullet multiplies the two); spinning
+    # friction 5 mm, which pybullet combines with the object's friction to a torque limit of 0.005 * 0.8 = 4 mm
+    # per newton of normal force: the soft-finger limit (2/3) mu a N of a uniform-pressure patch of radius
+    # a = 7.5 mm (the pads are about 2 cm wide).
+    index_tip: {lateral_friction: 1.0, spinning_friction: 0.005}
+    middle_tip: {lateral_friction: 1.0, spinning_friction: 0.005}
+    ring_tip: {lateral_friction: 1.0, spinning_friction: 0.005}
+    thumb_tip: {lateral_friction: 1.0, spinning_friction: 0.005}

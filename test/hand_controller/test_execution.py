@@ -260,3 +260,31 @@ def test_config_slower_velocity_scale_gives_slower_phases(rizon):
     vmax = np.array([rizon.kin.robot.limits[n].velocity for n in slow_pre.joint_names])
     assert np.all(np.abs(slow_pre.velocities) <= 0.25 * vmax + 1e-9)
     assert np.abs(fast_pre.velocities / vmax).max() > 0.25  # the fast plan does use more
+
+
+def test_close_target_along_the_grasp_torques(rizon):
+    """With torques and torque_squeeze_rad the close target is hand_q + size · τ / max|τ| (joint limits kept);
+    without torques, or with torque_squeeze_rad 0, it is the squeeze along pre-shape → grasp."""
+    names = rizon.kin.hand_joint_names
+    cfg = ExecutionConfig(preshape_fraction=0.5, squeeze_rad=0.2, torque_squeeze_rad=0.1)
+    planner = GraspExecutionPlanner(rizon.kin, cfg)
+    hand_q = np.full(len(names), 0.4)
+    preshape = planner.preshape(hand_q)
+    tau = np.zeros(len(names))
+    tau[names.index("1")], tau[names.index("2")], tau[names.index("13")] = 0.3, -0.15, 0.06
+    target = planner.squeezed(hand_q, preshape, tau)
+    assert target == pytest.approx(hand_q + 0.1 * tau / 0.3)
+    assert planner.squeezed(hand_q, preshape) == pytest.approx(hand_q + 0.2)  # along pre-shape → grasp
+    old = GraspExecutionPlanner(rizon.kin, ExecutionConfig(preshape_fraction=0.5, squeeze_rad=0.2))
+    assert old.squeezed(hand_q, preshape, tau) == pytest.approx(hand_q + 0.2)
+    lim = rizon.kin.robot.limits["1"]
+    at_limit = hand_q.copy()
+    at_limit[names.index("1")] = lim.upper
+    assert planner.squeezed(at_limit, preshape, tau)[names.index("1")] == pytest.approx(lim.upper)
+    # The plan's close phase ends there and the follow phase holds it.
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], torques=True)
+    plan = planner.plan(request, start_state(rizon))
+    q = np.array([request.hand_joints[n] for n in names])
+    expected = planner.squeezed(q, planner.preshape(q), np.full(len(names), 0.1))
+    assert plan.phase("close").hand.positions[-1] == pytest.approx(expected)
+    assert plan.phase("follow").hand.positions[0] == pytest.approx(expected)

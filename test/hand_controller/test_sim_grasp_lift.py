@@ -63,8 +63,11 @@ def carried(request, tmp_path_factory):
     scene = tmp_path_factory.mktemp("scene") / "box_lift.yaml"
     scene.write_text(gl.scene_yaml(SIZE, MASS, -0.2))
     ns = {"__ns": NS}
+    # use_sim_time: the sim's drivers sample the trajectories on the simulated clock, so a loaded machine that
+    # holds the physics back slows the motion down instead of making the arm's targets jump (which shook the box
+    # in the grasp: 10-48 deg in one of four runs on the wall clock, at a load average of 9-15).
     sim = launch(sys.executable, "-m", "sim_bridge.nodes.sim", remap=ns,
-                 params={"robot": "flexiv_leap", "scene": str(scene), "camera_enabled": False})
+                 params={"robot": "flexiv_leap", "scene": str(scene), "camera_enabled": False, "use_sim_time": True})
     wbr = launch(sys.executable, "-m", "hand_controller.nodes.wbr", remap=ns)
     executor = launch(sys.executable, "-m", "hand_controller.nodes.grasp_executor", remap=ns,
                       params={"robot": "flexiv_leap", "start_delay_s": 0.1, "preshape_fraction": gl.PRESHAPE_FRACTION,
