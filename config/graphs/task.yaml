@@ -15,6 +15,7 @@ nodes:
       camera_width: 640
       camera_height: 480
       camera_rate_hz: 5.0
+      use_sim_time: true            # drivers on simulated time: a loaded machine slows the physics, not the arm
   - name: segmentation
     package: contact_perception
     executable: segmentation_node
@@ -41,6 +42,8 @@ nodes:
     executable: grasp_executor_node
     parameters:
       robot: flexiv_leap
+      preshape_fraction: 0.7        # fingers most of the way closed on the approach: less to sweep past neighbours
+      torque_squeeze_rad: 0.08      # the fingers press along the refined torques (the sim's LEAP has torque caps)
   - name: task_runner
     package: contact_planner
     executable: task_runner_node
