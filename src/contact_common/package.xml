@@ -31,6 +31,8 @@
   <test_depend>control_msgs</test_depend>
   <test_depend>trajectory_msgs</test_depend>
   <test_depend>contact_description</test_depend>
+  <test_depend>pinocchio</test_depend>
+  <test_depend>python3-scipy</test_depend>
 
   <export>
     <build_type>ament_python</build_type>

@@ -37,6 +37,9 @@ def objects_from_request(request: Any) -> list[Perceived]:
     if request.robot and request.robot not in ROBOTS:
         raise ContactError("INVALID_INPUT", f"robot {request.robot!r} is not one of {', '.join(ROBOTS)}")
     frame = request.objects.header.frame_id
+    if not frame.strip():
+        raise ContactError("UNKNOWN_FRAME", "objects.header.frame_id is empty: name the frame the objects (and the "
+                           "returned waypoints) are in")
     out = []
     for i, o in enumerate(request.objects.objects):
         if frame and o.header.frame_id and o.header.frame_id != frame:

@@ -27,6 +27,8 @@ CLOTH_WORDS = {"cloth", "tshirt"}
 ROPE_WORDS = {"rope"}
 PLASTICINE_WORDS = {"plasticine"}
 TABLE_WORDS = {"table"}
+MAX_OBJECT_SIZE_M = 10.0    # a perceived box larger than this along any axis is refused [m]
+MAX_OBJECT_RANGE_M = 100.0  # and so is an object (or point) farther than this from the base frame's origin [m]
 
 
 @dataclass(frozen=True)
@@ -185,6 +187,26 @@ def _part_kind(words: list[str]) -> str:
     return ""
 
 
+def check_perceived(p: Perceived) -> None:
+    """Raises ``ValueError`` for an object no camera of a table-top robot perceives: a non-finite or zero-quaternion
+    pose, a non-finite size or one over :data:`MAX_OBJECT_SIZE_M`, a position or point farther than
+    :data:`MAX_OBJECT_RANGE_M` from the base frame's origin (geometry on such boxes overflows)."""
+    pose = np.asarray(p.pose, dtype=float).reshape(7)
+    size = np.asarray(p.size, dtype=float).reshape(3)
+    if not (np.isfinite(pose).all() and np.isfinite(size).all()) or np.linalg.norm(pose[3:]) < 1e-9:
+        raise ValueError(f"object {p.id!r} has a non-finite pose or size, or a zero quaternion")
+    if np.abs(size).max() > MAX_OBJECT_SIZE_M:
+        raise ValueError(f"object {p.id!r}: box size {size.tolist()} m is over {MAX_OBJECT_SIZE_M:g} m")
+    if np.linalg.norm(pose[:3]) > MAX_OBJECT_RANGE_M:
+        raise ValueError(f"object {p.id!r} at {pose[:3].tolist()} m is farther than {MAX_OBJECT_RANGE_M:g} m from "
+                         "the base frame's origin")
+    if p.points is not None:
+        pts = np.asarray(p.points, dtype=float).reshape(-1, 3)
+        if len(pts) and (not np.isfinite(pts).all() or np.linalg.norm(pts, axis=1).max() > MAX_OBJECT_RANGE_M):
+            raise ValueError(f"object {p.id!r}: its cloud has non-finite points or points farther than "
+                             f"{MAX_OBJECT_RANGE_M:g} m from the base frame's origin")
+
+
 class Scene:
     """The objects (parts attached), the table and the workspace of one request."""
 
@@ -197,6 +219,7 @@ class Scene:
         self.by_id: dict[str, SceneObject] = {}
         parts: list[SceneObject] = []
         for p in perceived:
+            check_perceived(p)
             words = name_words(p.label)
             frame = np.asarray(p.pose, dtype=float).reshape(7)
             frame[3:] /= np.linalg.norm(frame[3:])
