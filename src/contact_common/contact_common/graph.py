@@ -24,6 +24,9 @@ Graph file
         params_file: ../params/t.yaml  # optional (--params-file), relative to the graph file
         remappings: {chatter: /other}  # optional (-r FROM:=TO)
         required: true                 # default true: when it exits the whole graph stops
+        respawn: false                 # default false: true restarts the node when it exits (below)
+        respawn_delay_s: 1.0           # only with respawn: wait before the first restart [s] (default 1)
+        max_respawns: 5                # only with respawn: restarts allowed (default 5; 0 = none)
         env: {OTHER: value}            # optional, per node (wins over the graph's env)
 
 * ``executable`` without a ``/`` is looked up like ``ros2 run``: ``<prefix>/lib/<package>/<exe>``
@@ -34,6 +37,13 @@ Graph file
 * Parameter precedence, lowest first: ``params_file``, ``parameters``, ``-p`` on the
   ``contact_launch`` command line (the node's command line puts them in that order, and in
   ROS the later one wins).
+* ``respawn: true``: when the node exits (for any reason) while the graph runs, it is started
+  again with the same command line after ``respawn_delay_s``, doubling the delay after each
+  restart (``respawn_delay_s * 2**k`` before restart ``k + 1``, at most
+  :data:`MAX_RESPAWN_DELAY_S`); the count is kept over the graph's life.  Once
+  ``max_respawns`` restarts are used up, its next exit is treated as a node without
+  ``respawn`` (a required node stops the graph with exit 1).  ``respawn_delay_s`` and
+  ``max_respawns`` without ``respawn: true`` are errors.
 * Unknown keys, duplicate keys or node names, wrong types, a missing executable or params
   file are errors that name the file and the entry.
 
@@ -94,8 +104,14 @@ NODE_KEYS = (
     "params_file",
     "remappings",
     "required",
+    "respawn",
+    "respawn_delay_s",
+    "max_respawns",
     "env",
 )
+DEFAULT_RESPAWN_DELAY_S = 1.0
+DEFAULT_MAX_RESPAWNS = 5
+MAX_RESPAWN_DELAY_S = 60.0  # the back-off's cap [s]
 
 _NODE_NAME = re.compile(r"^[A-Za-z_][A-Za-z0-9_]*$")
 _NAMESPACE = re.compile(r"^(/|(/[A-Za-z_][A-Za-z0-9_]*)+)$")
@@ -121,6 +137,13 @@ class NodeSpec:
     remappings: Mapping[str, str] = field(default_factory=dict)
     required: bool = True
     env: Mapping[str, str] = field(default_factory=dict)  # the graph's env, then the node's
+    respawn: bool = False
+    respawn_delay_s: float = DEFAULT_RESPAWN_DELAY_S  # before the first restart [s]; doubles after each
+    max_respawns: int = DEFAULT_MAX_RESPAWNS
+
+    def respawn_delay(self, restarts_done: int) -> float:
+        """Seconds to wait before restart ``restarts_done + 1``: the delay doubling, capped."""
+        return min(self.respawn_delay_s * 2.0**restarts_done, max(MAX_RESPAWN_DELAY_S, self.respawn_delay_s))
 
     @property
     def is_file(self) -> bool:
@@ -307,6 +330,24 @@ def _node_required(entry: Mapping, where: str) -> bool:
     return required
 
 
+def _node_respawn(entry: Mapping, where: str) -> tuple[bool, float, int]:
+    """``respawn``, ``respawn_delay_s``, ``max_respawns``, type- and range-checked."""
+    respawn = entry.get("respawn", False)
+    if not isinstance(respawn, bool):
+        raise GraphError(f"{where}: 'respawn' must be true or false, got {respawn!r}")
+    for key in ("respawn_delay_s", "max_respawns"):
+        if key in entry and not respawn:
+            raise GraphError(f"{where}: {key!r} is given but 'respawn' is not true")
+    delay = entry.get("respawn_delay_s", DEFAULT_RESPAWN_DELAY_S)
+    if isinstance(delay, bool) or not isinstance(delay, int | float) or not 0.0 <= delay <= MAX_RESPAWN_DELAY_S:
+        raise GraphError(f"{where}: 'respawn_delay_s' must be a number of seconds in [0, {MAX_RESPAWN_DELAY_S:g}], "
+                         f"got {delay!r}")
+    limit = entry.get("max_respawns", DEFAULT_MAX_RESPAWNS)
+    if isinstance(limit, bool) or not isinstance(limit, int) or limit < 0:
+        raise GraphError(f"{where}: 'max_respawns' must be a whole number >= 0, got {limit!r}")
+    return respawn, float(delay), limit
+
+
 def _load_node(
     entry: Any,
     index: int,
@@ -325,6 +366,7 @@ def _load_node(
     if "env" in entry:
         env.update(_string_map(entry["env"], where, "env"))
     path = _resolve_executable(executable, package, graph_dir, resolve_executables, {**environ, **env}, where)
+    respawn, respawn_delay_s, max_respawns = _node_respawn(entry, where)
     return NodeSpec(
         name=name,
         executable=executable,
@@ -337,6 +379,9 @@ def _load_node(
         remappings=_string_map(entry.get("remappings", {}), where, "remappings"),
         required=_node_required(entry, where),
         env=env,
+        respawn=respawn,
+        respawn_delay_s=respawn_delay_s,
+        max_respawns=max_respawns,
     )
 
 
@@ -432,7 +477,8 @@ def dry_run_lines(graph: GraphSpec) -> list[str]:
     """What ``--dry-run`` prints: a comment per node and its shell-ready command line."""
     lines = [f"# graph {graph.name!r} ({graph.path}): {len(graph.nodes)} node(s), started in this order"]
     for spec in graph.nodes:
-        lines.append(f"# {spec.name}{'' if spec.required else ' (not required)'}")
+        respawn = f" (respawn: {spec.max_respawns} times, from {spec.respawn_delay_s:g} s)" if spec.respawn else ""
+        lines.append(f"# {spec.name}{'' if spec.required else ' (not required)'}{respawn}")
         env = [f"{k}={v}" for k, v in spec.env.items()]
         lines.append(shlex.join(["env", *env, *node_command(spec)] if env else node_command(spec)))
     return lines

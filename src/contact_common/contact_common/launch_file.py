@@ -11,7 +11,9 @@ to the keyword arguments of ``launch_ros.actions.Node``:
 The mapping matches what ``contact_launch`` runs: ``name`` and ``namespace`` become
 ``-r __node:=`` / ``-r __ns:=``; ``parameters`` lists the params file first and the inline
 values (overrides included) second, so the inline values win as they do on
-``contact_launch``'s command lines; a required node gets ``on_exit=Shutdown()``; an executable
+``contact_launch``'s command lines; a required node gets ``on_exit=Shutdown()`` unless it respawns
+(``respawn=True, respawn_delay=respawn_delay_s``: ros2 launch restarts it at that fixed delay,
+with neither contact_launch's growing back-off nor its ``max_respawns`` limit); an executable
 given as a ``.py`` file runs with the launching Python (``executable=sys.executable``, the
 script first in ``arguments``), other files by path, package executables by package.
 
@@ -85,6 +87,9 @@ def node_kwargs(
     if spec.env:
         kwargs["additional_env"] = dict(spec.env)
     kwargs["output"] = "screen"
+    if spec.respawn:  # ros2 launch restarts it after a fixed delay, with no limit (no back-off there)
+        kwargs["respawn"] = True
+        kwargs["respawn_delay"] = spec.respawn_delay_s
     return kwargs
 
 
@@ -96,7 +101,7 @@ def launch_nodes(graph: GraphSpec) -> list[Any]:
     nodes = []
     for spec in graph.nodes:
         kwargs = node_kwargs(spec)
-        if spec.required:
+        if spec.required and not spec.respawn:
             kwargs["on_exit"] = Shutdown(reason=shutdown_reason(spec))
         nodes.append(Node(**kwargs))
     return nodes
@@ -134,7 +139,7 @@ def generate_launch_source(graph: GraphSpec, *, relative_to: Path | None = None)
     nodes = []
     for spec in graph.nodes:
         kwargs = node_kwargs(spec, path=path, python=_Expr("sys.executable"))
-        if spec.required:
+        if spec.required and not spec.respawn:
             kwargs["on_exit"] = _Expr(f"Shutdown(reason={shutdown_reason(spec)!r})")
         nodes.append("        Node(")
         nodes += [f"            {key}={_render(value, '            ')}," for key, value in kwargs.items()]
@@ -154,7 +159,7 @@ def generate_launch_source(graph: GraphSpec, *, relative_to: Path | None = None)
     if stdlib:
         lines += [f"import {name}" for name in stdlib] + [""]
     lines.append("from launch import LaunchDescription")
-    if any(spec.required for spec in graph.nodes):
+    if any(spec.required and not spec.respawn for spec in graph.nodes):
         lines.append("from launch.actions import Shutdown")
     lines += ["from launch_ros.actions import Node", ""]
     if relative_paths:

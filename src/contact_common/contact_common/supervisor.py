@@ -18,6 +18,14 @@ waits (at most that long) until every node still running has started, then sends
 graph whose required node ends at once still stops every other node cleanly, and the exit
 codes are judged as usual.
 
+**Respawn.**  A node marked ``respawn: true`` (:mod:`contact_common.graph`) that exits while the
+graph runs is reported, the processes it left in its group are killed, and it is started again
+with the same command line after its back-off (``respawn_delay_s``, doubling after each
+restart); its log file is appended to and its pid file rewritten.  Once ``max_respawns``
+restarts are used up, its next exit counts as that of a node without ``respawn`` (a required
+node stops the graph).  A restart still waiting when the graph stops is dropped; a restart
+that cannot be spawned is the node's final exit.
+
 Everything runs on one thread: a selector loop reads every node's stdout and stderr
 (relayed line by line as ``[name] line``, coloured when the output is a terminal), polls
 for exits and acts on the signals that the handlers only record.  Having no other thread
@@ -128,6 +136,9 @@ class _Child:
     started: bool = False  # reported READY, printed, or ran for the start grace
     reported: bool = False
     escalated: bool = False  # needed SIGTERM or SIGKILL to stop
+    index: int = 0  # its place in the graph (colour, restarts replace it there)
+    respawns: int = 0  # restarts done before this process
+    respawn_at: float | None = None  # exited; to be restarted at this time.monotonic()
 
     @property
     def name(self) -> str:
@@ -167,6 +178,7 @@ class Supervisor:
         self._signals: list[int] = []
         self._stopping = False
         self._unclean = False
+        self._preexec: Callable[[], None] | None = None
 
     # ---- life cycle
 
@@ -208,7 +220,7 @@ class Supervisor:
         return result
 
     def _start_all(self) -> None:
-        preexec = _parent_death_signal()
+        self._preexec = _parent_death_signal()
         if self.log_dir is not None:
             try:
                 self.log_dir.mkdir(parents=True, exist_ok=True)
@@ -217,56 +229,106 @@ class Supervisor:
         for index, spec in enumerate(self.graph.nodes):
             if self._signals:
                 return
-            cmd = node_command(spec)
-            env = {**os.environ, **spec.env}
-            env.setdefault("PYTHONUNBUFFERED", "1")  # lines now, not when a pipe buffer fills
-            if self._colour:
-                env.setdefault("RCUTILS_COLORIZED_OUTPUT", "1")
-            log = None
-            ready_r, ready_w = os.pipe()
-            env[READY_FD_ENV] = str(ready_w)
-            try:
-                if self.log_dir is not None:
-                    log = open(self.log_dir / f"{spec.name}.log", "wb")  # noqa: SIM115 - closed in run()
-                popen = subprocess.Popen(
-                    cmd,
-                    stdin=subprocess.DEVNULL,
-                    stdout=subprocess.PIPE,
-                    stderr=subprocess.PIPE,
-                    env=env,
-                    start_new_session=True,
-                    pass_fds=(ready_w,),
-                    preexec_fn=preexec,  # safe: no other thread runs in this process
-                )
-            except OSError as exc:
-                os.close(ready_r)
-                if log is not None:
-                    log.close()
-                raise _SpawnError(f"cannot start node {spec.name!r}: {cmd[0]}: {exc.strerror or exc}") from None
-            finally:
-                os.close(ready_w)
-            prefix = f"[{spec.name}] "
-            if self._colour:
-                prefix = f"\033[{_COLOURS[index % len(_COLOURS)]}m[{spec.name}]\033[0m "
-            child = _Child(spec=spec, popen=popen, prefix=prefix, log=log, ready=os.fdopen(ready_r, "rb", 0))
-            self._children.append(child)
-            for f, is_stderr in ((popen.stdout, False), (popen.stderr, True)):
-                os.set_blocking(f.fileno(), False)
-                self._selector.register(f, selectors.EVENT_READ, (child, is_stderr))
-                child.files.append(f)
-            os.set_blocking(ready_r, False)
-            self._selector.register(child.ready, selectors.EVENT_READ, (child, None))
+            self._children.append(self._spawn(index, spec))
+
+    def _spawn(self, index: int, spec: NodeSpec, respawns: int = 0) -> _Child:
+        """Start one node (again, when ``respawns`` > 0: its log is appended to)."""
+        cmd = node_command(spec)
+        env = {**os.environ, **spec.env}
+        env.setdefault("PYTHONUNBUFFERED", "1")  # lines now, not when a pipe buffer fills
+        if self._colour:
+            env.setdefault("RCUTILS_COLORIZED_OUTPUT", "1")
+        log = None
+        ready_r, ready_w = os.pipe()
+        env[READY_FD_ENV] = str(ready_w)
+        try:
             if self.log_dir is not None:
-                (self.log_dir / f"{spec.name}.pid").write_text(f"{popen.pid}\n")
-            self._say(f"started node {spec.name!r} (pid {popen.pid})")
+                log = open(self.log_dir / f"{spec.name}.log", "ab" if respawns else "wb")  # noqa: SIM115 - closed in run()
+            popen = subprocess.Popen(
+                cmd,
+                stdin=subprocess.DEVNULL,
+                stdout=subprocess.PIPE,
+                stderr=subprocess.PIPE,
+                env=env,
+                start_new_session=True,
+                pass_fds=(ready_w,),
+                preexec_fn=self._preexec,  # safe: no other thread runs in this process
+            )
+        except OSError as exc:
+            os.close(ready_r)
+            if log is not None:
+                log.close()
+            raise _SpawnError(f"cannot start node {spec.name!r}: {cmd[0]}: {exc.strerror or exc}") from None
+        finally:
+            os.close(ready_w)
+        prefix = f"[{spec.name}] "
+        if self._colour:
+            prefix = f"\033[{_COLOURS[index % len(_COLOURS)]}m[{spec.name}]\033[0m "
+        child = _Child(spec=spec, popen=popen, prefix=prefix, log=log, ready=os.fdopen(ready_r, "rb", 0),
+                       index=index, respawns=respawns)
+        for f, is_stderr in ((popen.stdout, False), (popen.stderr, True)):
+            os.set_blocking(f.fileno(), False)
+            self._selector.register(f, selectors.EVENT_READ, (child, is_stderr))
+            child.files.append(f)
+        os.set_blocking(ready_r, False)
+        self._selector.register(child.ready, selectors.EVENT_READ, (child, None))
+        if self.log_dir is not None:
+            (self.log_dir / f"{spec.name}.pid").write_text(f"{popen.pid}\n")
+        again = f" again (respawn {respawns} of {spec.max_respawns})" if respawns else ""
+        self._say(f"started node {spec.name!r}{again} (pid {popen.pid})")
+        return child
+
+    def _will_respawn(self, child: _Child) -> bool:
+        return child.spec.respawn and child.respawns < child.spec.max_respawns and not self._stopping
+
+    def _schedule_respawn(self, child: _Child) -> None:
+        """After the exit of a node that will respawn: kill what it left in its group, close its pipes, and
+        set the time of its restart."""
+        members = group_members(child.pid)
+        if members:
+            self._say(f"node {child.name!r} left {len(members)} process(es) in its group: sending SIGKILL")
+            with contextlib.suppress(ProcessLookupError, PermissionError):
+                os.killpg(child.pid, signal.SIGKILL)
+        for f in list(child.files):
+            with contextlib.suppress(KeyError, ValueError):
+                self._selector.unregister(f)
+            f.close()
+        child.files.clear()
+        if child.ready is not None:
+            with contextlib.suppress(KeyError, ValueError):
+                self._selector.unregister(child.ready)
+            child.ready.close()
+            child.ready = None
+        child.respawn_at = time.monotonic() + child.spec.respawn_delay(child.respawns)
+
+    def _respawn_due(self) -> _Child | None:
+        """Restart the nodes whose back-off has passed; a node that cannot be spawned again is returned (its
+        final exit)."""
+        now = time.monotonic()
+        for i, child in enumerate(self._children):
+            if child.respawn_at is None or child.respawn_at > now:
+                continue
+            if child.log is not None:
+                child.log.close()
+            try:
+                self._children[i] = self._spawn(child.index, child.spec, child.respawns + 1)
+            except _SpawnError as exc:
+                self._say(f"{exc}: no more respawns")
+                child.respawn_at = None
+                return child
+        return None
 
     def _check(self) -> int | None:
         """The exit code once the graph should end, else None."""
-        ended_by = None
+        ended_by = self._respawn_due()
+        if ended_by is not None and not ended_by.spec.required:
+            ended_by = None
         for child in self._children:
             if not child.reported and not child.running():
                 self._report_exit(child)
-                if child.spec.required and ended_by is None:
+                if self._will_respawn(child):
+                    self._schedule_respawn(child)
+                elif child.spec.required and ended_by is None:
                     ended_by = child
         if ended_by is not None:
             self._say(f"required node {ended_by.name!r} has ended: stopping the graph")
@@ -274,7 +336,7 @@ class Supervisor:
         if self._signals:
             self._say(f"{signal.Signals(self._signals[0]).name} received: stopping the graph")
             return EXIT_OK
-        if all(child.reported for child in self._children):
+        if all(child.reported and child.respawn_at is None for child in self._children):
             self._say("every node has exited")
             return EXIT_OK
         return None
@@ -282,6 +344,10 @@ class Supervisor:
     def _stop_all(self) -> None:
         """SIGINT, SIGTERM, SIGKILL of the group: each only to nodes the step before did not stop."""
         self._stopping = True
+        for child in self._children:
+            if child.respawn_at is not None:
+                self._say(f"node {child.name!r} is not respawned: the graph is stopping")
+                child.respawn_at = None
         self._wait_for_starts()
         waited_s = 0.0
         for sig, wait_s in (
@@ -376,6 +442,14 @@ class Supervisor:
             else:
                 self._say(message)
                 return
+        elif self._will_respawn(child):
+            delay = child.spec.respawn_delay(child.respawns)
+            message += f" (respawn: starting it again in {delay:g} s, respawn {child.respawns + 1} of " \
+                       f"{child.spec.max_respawns})"
+        elif child.spec.respawn:
+            message += f" (respawn: all {child.spec.max_respawns} respawns used: not started again)"
+            if not child.spec.required:
+                message += " (not required: the others keep running)"
         elif not child.spec.required:
             message += " (not required: the others keep running)"
         self._say(message)

@@ -363,6 +363,18 @@ class RosHarness:
 
     # ---- endpoints (all made and destroyed on the executor thread)
 
+    def service_servers(self, name: str) -> set[str]:
+        """The DDS endpoint ids (hex) of the servers of service ``name`` in the graph. A server killed by SIGKILL
+        stays listed until its participant's lease runs out (Fast DDS: 20 s), and a request sent then may reach
+        only it: after a restart, wait for an id not seen before (:meth:`wait_for_new_service_server`)."""
+        topic = "rq/" + name.lstrip("/") + "Request"
+        infos = self.node.get_subscriptions_info_by_topic(topic, no_mangle=True)
+        return {bytes(info.endpoint_gid).hex() for info in infos}
+
+    def wait_for_new_service_server(self, name: str, old: set[str], timeout: float = DEFAULT_TIMEOUT_S) -> None:
+        """Wait until service ``name`` has a server whose endpoint id is not in ``old``."""
+        self.wait_until(lambda: bool(self.service_servers(name) - old), timeout, f"a new server of {name}")
+
     def subscribe(self, msg_type: Any, topic: str, qos: Any = 10) -> MessageBuffer:
         buf = MessageBuffer(self.check)
         buf.subscription = self.on_executor(lambda: self.node.create_subscription(msg_type, topic, buf, qos))
