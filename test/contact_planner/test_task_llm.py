@@ -27,7 +27,9 @@ ENV = "CONTACT_TEST_LLM_KEY"
 
 class FakeServer:
     """Answers POST /v1/chat/completions from a script: each entry is a dict (``content``, ``finish_reason``,
-    ``refusal``, ``status``, ``delay_s``, ``body``); the last entry repeats.  Records each request."""
+    ``refusal``, ``status``, ``delay_s``, ``body``: in it ``{auth}``, ``{headers}`` and ``{body}`` echo the
+    request's Authorization header, all its headers and its JSON); the last entry repeats.  Records each
+    request."""
 
     def __init__(self):
         self.script: list[dict] = []
@@ -46,7 +48,8 @@ class FakeServer:
                 step = outer.script[min(len(outer.requests) - 1, len(outer.script) - 1)]
                 time.sleep(step.get("delay_s", 0.0))
                 if "body" in step:
-                    payload = step["body"].replace("{auth}", self.headers.get("Authorization", ""))
+                    payload = step["body"].replace("{auth}", self.headers.get("Authorization", "")).replace(
+                        "{headers}", json.dumps(dict(self.headers))).replace("{body}", json.dumps(body))
                 else:
                     payload = json.dumps({"id": "x", "object": "chat.completion", "choices": [{
                         "index": 0, "finish_reason": step.get("finish_reason", "stop"),

@@ -186,8 +186,8 @@ class LlmBackend:
             raise ContactError("LLM_UNAVAILABLE", self._scrub(f"{url} cannot be reached: "
                                                               f"{type(exc).__name__}")) from None
         if r.status_code >= 400:
-            raise ContactError("LLM_UNAVAILABLE", self._scrub(f"{url} answered HTTP {r.status_code}: "
-                                                              f"{r.text[:300]}"))
+            # scrubbed before it is cut: a key straddling the cut would otherwise leave its head in the message
+            raise ContactError("LLM_UNAVAILABLE", f"{url} answered HTTP {r.status_code}: {self._scrub(r.text)[:300]}")
         try:
             choice = r.json()["choices"][0]
             message = choice.get("message") or {}
@@ -196,8 +196,8 @@ class LlmBackend:
                       "refusal": self._scrub(str(message.get("refusal") or "")),
                       "finish_reason": str(choice.get("finish_reason") or "")}
         except (ValueError, KeyError, IndexError, TypeError, AttributeError):
-            raise ContactError("LLM_UNAVAILABLE", self._scrub(f"{url} answered no chat completion: "
-                                                              f"{r.text[:300]}")) from None
+            raise ContactError("LLM_UNAVAILABLE", f"{url} answered no chat completion: "
+                               f"{self._scrub(r.text)[:300]}") from None
         if self.cache is not None:
             self.cache.put(key, body, answer)
         return answer
