@@ -162,6 +162,8 @@ def test_unreachable_grasp_and_bad_input(rizon):
         {"object_start_pose": np.full(7, np.nan)},
         {"time_from_start": np.zeros(2)},
         {"approach_distance_m": -0.1},
+        {"approach_distance_m": 1e300},  # overflowed the Cartesian interpolation (an INTERNAL_ERROR)
+        {"retreat_distance_m": 1.5},
     ]
     for change in bad:
         with pytest.raises(ContactError) as err:
@@ -248,6 +250,11 @@ def test_execute_grasp_goal_and_result_mapping(rizon):
     with pytest.raises(ContactError) as err:
         execution_request_from_goal(goal)
     assert err.value.code == error_code("UNKNOWN_FRAME")
+    goal.object_trajectory.header.frame_id = ""
+    goal.header.frame_id = ""  # the poses' frame unnamed: refused, not taken for the base frame
+    with pytest.raises(ContactError) as err:
+        execution_request_from_goal(goal)
+    assert err.value.code == error_code("UNKNOWN_FRAME") and "frame_id is empty" in err.value.message
 
 
 def test_config_slower_velocity_scale_gives_slower_phases(rizon):

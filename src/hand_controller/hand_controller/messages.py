@@ -53,8 +53,11 @@ def pose_message_to_array(pose: Any) -> np.ndarray:
 def execution_request_from_goal(goal: Any) -> GraspExecutionRequest:
     """``ExecuteGrasp`` goal → core request. Frames must agree (no TF here)."""
     frame = goal.header.frame_id
+    if not frame.strip():
+        raise ContactError("UNKNOWN_FRAME", "header.frame_id is empty: name the frame of palm_pose and "
+                           "object_trajectory (the robot's base frame)")
     traj_frame = goal.object_trajectory.header.frame_id
-    if frame and traj_frame and traj_frame != frame:
+    if traj_frame and traj_frame != frame:
         raise ContactError("UNKNOWN_FRAME", f"object_trajectory is in {traj_frame!r} but the goal is in {frame!r}; "
                            "transform it first")
     names = [str(n) for n in goal.hand_joints.name]

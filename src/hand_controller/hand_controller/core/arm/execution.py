@@ -66,6 +66,7 @@ PHASES = ("pre_grasp", "approach", "close", "follow", "release", "retreat")
 # Phases in which the fingers close on / hold the object: a finger pressing on it neither reaches its target nor
 # comes to rest exactly, so the drivers must not judge the hand's goal there by position or stopped velocity.
 GRASPING_PHASES = ("close", "follow")
+MAX_OFFSET_M = 1.0  # longest approach / retreat distance a goal may ask for [m] (a 1e300 m one overflowed the IK)
 
 
 @dataclass(frozen=True)
@@ -344,8 +345,9 @@ class GraspExecutionPlanner:
         hand_q, efforts = self._hand_targets(request)
         for name, value in (("approach_distance", request.approach_distance_m),
                             ("retreat_distance", request.retreat_distance_m)):
-            if not math.isfinite(value) or value < 0:
-                raise ContactError("INVALID_INPUT", f"{name} {value} m must be >= 0 (0 = the default)")
+            if not (math.isfinite(value) and 0 <= value <= MAX_OFFSET_M):
+                raise ContactError("INVALID_INPUT", f"{name} {value} m must be in [0, {MAX_OFFSET_M:g}] m (0 = the "
+                                   "default)")
         approach_d = request.approach_distance_m or cfg.default_approach_distance_m
         retreat_d = request.retreat_distance_m or cfg.default_retreat_distance_m
         objects, planned_s = self._object_path(request, obj0)
