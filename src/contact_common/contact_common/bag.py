@@ -8,9 +8,15 @@ unit-tested without DDS.  The rclpy nodes that record and play live in ``bag_cli
   message stream.  Every failure is a :class:`BagError` with a one-line reason.  With
   ``salvage=True`` a truncated MCAP file (an interrupted recording) is read up to its last
   complete record, and the stream raises :class:`BagError` once that part is exhausted.
+  Every MCAP chunk with a CRC is checked at open: a chunk whose data was altered (a bit
+  flip) is named in the error, and with ``salvage`` it is skipped while the chunks before
+  and after it are read.  A file whose MCAP profile is not ``ros2``, or a topic whose
+  messages are not CDR, is refused (its payloads would be published as garbage).
 - :class:`BagWriter` writes a bag the way Jazzy's rosbag2 does (format version 9, MCAP by
-  default); :class:`QueuedBagWriter` runs it on its own thread so a recorder's executor
-  never waits for the disk.
+  default; each MCAP chunk with its CRC, and flushed to the file when it closes, so a
+  recorder killed mid-recording leaves every complete chunk readable);
+  :class:`QueuedBagWriter` runs it on its own thread so a recorder's executor never waits
+  for the disk.
 - Message definitions come from rosbags' Jazzy typestore; types it lacks (this project's
   ``contact_interfaces``) are registered from the installed ``.msg`` files
   (:func:`ensure_types`).
@@ -22,6 +28,7 @@ unit-tested without DDS.  The rclpy nodes that record and play live in ``bag_cli
 
 from __future__ import annotations
 
+import binascii
 import contextlib
 import dataclasses
 import datetime
@@ -34,6 +41,7 @@ import re
 import struct
 import threading
 import time
+import types
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -53,6 +61,7 @@ from rosbags.interfaces import (
 )
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.rosbag2.metadata import dump_qos_v9, parse_qos
+from rosbags.rosbag2.storage_mcap import McapWriter
 from rosbags.rosbag2.storage_mcap import decompress as mcap_decompress
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
@@ -262,6 +271,7 @@ class TopicInfo:
     offered_qos: tuple[Qos, ...] = ()
     msgdef: str = ""
     type_hash: str = ""  # RIHS01_..., where the bag records it
+    encoding: str = "cdr"  # the messages' serialisation format (MCAP channel message_encoding)
 
 
 @dataclass(frozen=True)
@@ -417,15 +427,85 @@ def open_bag(path: str | os.PathLike, *, salvage: bool = False) -> Bag:
     """
     path = Path(path)
     reader_path, storage, files, meta = _locate(path)
+    if storage == "mcap":
+        for f in files:
+            profile = _mcap_profile(f)
+            if profile is not None and profile != "ros2":
+                where = "" if f == path else f"{f.name}: "
+                raise BagError(f"{path}: cannot read bag: {where}MCAP profile {profile!r}, not 'ros2': not a rosbag2 "
+                               "recording (its messages are not ROS 2 CDR); convert it first (e.g. rosbags-convert)")
     try:
         reader = Reader(reader_path)
         reader.open()
     except Exception as exc:  # noqa: BLE001 - rosbags raises ReaderError, OSError, AssertionError, ...
         reason = _describe_open_failure(path, storage, files, exc)
         if salvage and storage == "mcap" and all(_mcap_damage(f) != "not an MCAP file" for f in files):
-            return _salvage_mcap(path, files, meta, reason)
+            return _checked_encodings(_salvage_mcap(path, files, meta, reason))
         raise BagError(f"{path}: cannot read bag: {reason}") from None
-    return _from_reader(path, storage, files, reader)
+    if storage == "mcap":
+        damage = "; ".join(f"{'' if f == path else f.name + ': '}{d}" for f in files for d in _mcap_chunk_damage(f))
+        if damage:
+            reader.close()
+            if salvage:
+                return _checked_encodings(_salvage_mcap(path, files, meta, "corrupt chunk(s)"))
+            raise BagError(f"{path}: cannot read bag: {damage}")
+    return _checked_encodings(_from_reader(path, storage, files, reader))
+
+
+def _checked_encodings(bag: Bag) -> Bag:
+    """The bag, or a :class:`BagError` naming the topics whose messages are not CDR."""
+    other = {t.name: t.encoding for t in bag.topics.values() if t.encoding not in ("", "cdr")}
+    if other:
+        bag.close()
+        listed = ", ".join(f"{name} ({encoding!r})" for name, encoding in sorted(other.items()))
+        raise BagError(f"{bag.path}: cannot read bag: topics not serialised as ROS 2 CDR: {listed}")
+    return bag
+
+
+def _mcap_profile(path: Path) -> str | None:
+    """The profile of an MCAP file's header record (None: no readable header)."""
+    try:
+        with path.open("rb") as f:
+            head = f.read(len(MCAP_MAGIC) + 9 + 4)
+            if len(head) < len(MCAP_MAGIC) + 13 or head[: len(MCAP_MAGIC)] != MCAP_MAGIC or head[len(MCAP_MAGIC)] != 1:
+                return None
+            size = _u32.unpack(head[-4:])[0]
+            return f.read(min(size, 256)).decode(errors="replace") if size <= 256 else None
+    except OSError:
+        return None
+
+
+def _mcap_chunk_damage(path: Path) -> list[str]:
+    """The chunks of an MCAP file's data section whose contents do not decode to their recorded size and CRC
+    (a chunk without a CRC is only checked for its size), read one at a time."""
+    found = []
+    try:
+        with path.open("rb") as f:
+            size = f.seek(0, io.SEEK_END)
+            pos = len(MCAP_MAGIC)
+            index = 0
+            while pos + 9 <= size:
+                f.seek(pos)
+                head = f.read(9)
+                opcode, length = head[0], _u64.unpack(head[1:9])[0]
+                if opcode in (0x02, 0x0F) or pos + 9 + length > size:  # footer / data end, or the cut
+                    break
+                if opcode == 0x06:
+                    body = memoryview(f.read(length))
+                    start, end, raw_size, crc = _CHUNK_HEAD.unpack(body[: _CHUNK_HEAD.size])
+                    try:
+                        compression, at = _string(body, _CHUNK_HEAD.size)
+                        raw, at = _take(body, at, 8)
+                        compressed, _ = _take(body, at, _u64.unpack(raw)[0])
+                        mcap_decompress(bytes(compressed), compression, raw_size, crc)
+                    except Exception as exc:  # noqa: BLE001 - bad lengths, bad compression, CRC mismatch
+                        found.append(f"chunk {index} at byte {pos} (messages {start / 1e9:.3f} to {end / 1e9:.3f} s) "
+                                     f"is corrupt: {' '.join(str(exc).split()).rstrip('.') or type(exc).__name__}")
+                    index += 1
+                pos += 9 + length
+    except OSError as exc:
+        found.append(f"unreadable ({exc.strerror})")
+    return found
 
 
 def _from_reader(path: Path, storage: str, files: list[Path], reader: Reader) -> Bag:
@@ -434,8 +514,10 @@ def _from_reader(path: Path, storage: str, files: list[Path], reader: Reader) ->
         ext = conn.ext
         qos = tuple(ext.offered_qos_profiles) if isinstance(ext, ConnectionExtRosbag2) else ()
         have = topics.get(conn.topic)
+        encoding = ext.serialization_format if isinstance(ext, ConnectionExtRosbag2) else "cdr"
         if have is None:
-            topics[conn.topic] = TopicInfo(conn.topic, conn.msgtype, conn.msgcount, qos, conn.msgdef.data, conn.digest)
+            topics[conn.topic] = TopicInfo(conn.topic, conn.msgtype, conn.msgcount, qos, conn.msgdef.data, conn.digest,
+                                           encoding)
         else:  # several connections (publishers) of one topic
             topics[conn.topic] = dataclasses.replace(
                 have, count=(have.count or 0) + conn.msgcount, offered_qos=have.offered_qos + qos
@@ -583,7 +665,10 @@ class _McapScan:
 
     path: Path
     schemas: dict[int, tuple[str, str]] = field(default_factory=dict)  # id → (type name, definition)
-    channels: dict[int, tuple[str, int, bytes]] = field(default_factory=dict)  # id → (topic, schema id, metadata)
+    channels: dict[int, tuple[str, int, bytes, str]] = field(default_factory=dict)  # id → (topic, schema id,
+    # metadata, message encoding)
+    bad_chunks: list[str] = field(default_factory=list)  # complete chunks that do not decode (skipped)
+    chunk_index: int = 0
     counts: dict[int, int] = field(default_factory=dict)
     chunks: list[_Chunk] = field(default_factory=list)
     loose: list[int] = field(default_factory=list)  # offsets of message records outside chunks
@@ -619,7 +704,16 @@ class _McapScan:
             self.error = "no MCAP footer"
 
     def _chunk(self, data: memoryview, offset: int) -> None:
-        records, _complete = _chunk_content(data, offset)
+        index, self.chunk_index = self.chunk_index, self.chunk_index + 1
+        end = offset + 9 + _u64.unpack(data[offset + 1 : offset + 9])[0]
+        try:
+            records, _complete = _chunk_content(data, offset)
+        except Exception as exc:  # a complete chunk that does not decode (CRC, size, compression)
+            if end > len(data):
+                raise
+            self.bad_chunks.append(f"chunk {index} at byte {offset} is corrupt: "
+                                   f"{' '.join(str(exc).split()).rstrip('.') or type(exc).__name__} (skipped)")
+            return
         for opcode, rec in records:
             self._record(opcode, rec, None)
         stamps = [_message(rec)[0] for op, rec in records if op == 0x05]
@@ -636,10 +730,10 @@ class _McapScan:
         elif opcode == 0x04:
             cid, sid = struct.unpack_from("<HH", body, 0)
             topic, pos = _string(body, 4)
-            _encoding, pos = _string(body, pos)
+            encoding, pos = _string(body, pos)
             raw, pos = _take(body, pos, 4)
             meta, pos = _take(body, pos, _u32.unpack(raw)[0])
-            self.channels[cid] = (topic, sid, bytes(meta))
+            self.channels[cid] = (topic, sid, bytes(meta), encoding)
         elif opcode == 0x05:
             log_time, cid, _payload = _message(body)
             self.counts[cid] = self.counts.get(cid, 0) + 1
@@ -684,7 +778,7 @@ def _salvage_mcap(path: Path, files: list[Path], meta: dict[str, Any] | None, re
     topics: dict[str, TopicInfo] = {}
     channel_topic: dict[tuple[int, int], tuple[str, str]] = {}
     for i, scan in enumerate(scans):
-        for cid, (topic, sid, metadata) in scan.channels.items():
+        for cid, (topic, sid, metadata, encoding) in scan.channels.items():
             name, text = scan.schemas.get(sid, ("", ""))
             if not name:
                 continue
@@ -694,13 +788,13 @@ def _salvage_mcap(path: Path, files: list[Path], meta: dict[str, Any] | None, re
                 qos = ()
             have = topics.get(topic)
             count = scan.counts.get(cid, 0) + ((have.count or 0) if have else 0)
-            topics[topic] = TopicInfo(topic, name, count, have.offered_qos if have else qos, text)
+            topics[topic] = TopicInfo(topic, name, count, have.offered_qos if have else qos, text, encoding=encoding)
             channel_topic[(i, cid)] = (topic, name)
     if not topics:
         raise BagError(f"{path}: cannot read bag: {reason}; no complete channel record in it")
     counted = [s for s in scans if s.counts]
     total = sum(sum(s.counts.values()) for s in scans)
-    details = "; ".join(f"{s.path.name}: {s.error}" for s in scans if s.error)
+    details = "; ".join(f"{s.path.name}: {e}" for s in scans for e in ([s.error] if s.error else []) + s.bad_chunks)
     problem = f"{reason}; {total} complete messages readable" + (f" ({details})" if details else "")
 
     def messages(selected: Sequence[str] | None, start: int | None, stop: int | None) -> Iterator[BagMessage]:
@@ -789,6 +883,26 @@ def format_info(bag: Bag) -> str:
 # --------------------------------------------------------------------------- writing
 
 
+class _McapChunkWriter(McapWriter):
+    """rosbags' MCAP writer, plus what Jazzy's rosbag2 (the mcap library) does: each chunk's CRC (rosbags writes 0,
+    "not computed"), so altered chunk data is detected; and the file flushed as each chunk closes (a recorder
+    killed afterwards leaves that chunk readable)."""
+
+    def close_chunk(self) -> None:
+        crc = binascii.crc32(self.chunk.bio.getbuffer())
+        super().close_chunk()
+        chunk_start = _u64.unpack_from(self.chunks[-1].getbuffer(), 16)[0]  # ChunkIndex: start, end, offset, ...
+        end = self.bio.tell()
+        self.bio.seek(chunk_start + 9 + 24)  # opcode, length; start, end, uncompressed size; then the CRC
+        self.bio.write(_u32.pack(crc))
+        self.bio.seek(end)
+        self.bio.flush()
+
+
+class _Writer(Writer):
+    STORAGE_PLUGINS = types.MappingProxyType({**Writer.STORAGE_PLUGINS, StoragePlugin.MCAP: _McapChunkWriter})
+
+
 class BagWriter:
     """Writes one rosbag2 bag as Jazzy does (format version 9, MCAP unless told sqlite3)."""
 
@@ -800,7 +914,7 @@ class BagWriter:
             raise BagError(f"{self.path} exists already; choose another output directory")
         self.storage = storage
         self.typestore = typestore if typestore is not None else make_typestore()
-        self._writer = Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
+        self._writer = _Writer(self.path, version=BAG_VERSION, storage_plugin=STORAGES[storage])
         self._connections: dict[str, Connection] = {}
         self.counts: dict[str, int] = {}
         self.types: dict[str, str] = {}

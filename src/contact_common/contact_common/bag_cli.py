@@ -10,7 +10,11 @@
 ``record`` and ``play`` are nodes (``bag_recorder``, ``bag_player``) run by
 :func:`contact_common.node.run_node`; the bag handling itself is :mod:`contact_common.bag`.
 Bad input (missing path, not a bag, damaged file, unknown type, bad remap) is one line on
-stderr and exit code 2.
+stderr and exit code 2.  Damaged MCAP bags (cut, a corrupt chunk): ``info`` prints the
+summary of the readable part (with a ``Damaged:`` line) and then the error; ``play`` warns,
+plays every readable message (the chunks before and after a corrupt one) and exits 2.  A
+bag without messages, an MCAP file whose profile is not ``ros2`` and topics not in CDR are
+refused by ``play`` (exit 2).
 """
 
 from __future__ import annotations
@@ -668,6 +672,8 @@ def _play(args: argparse.Namespace, argv: list[str]) -> int:
     try:
         if bag.problem:
             print(f"[{PLAYER_INTERFACE.node_name}] warning: {bag.problem}; playing the readable part", file=sys.stderr)
+        if not bag.message_count:
+            return _error(f"{args.bag}: the bag holds no messages (topics: {', '.join(sorted(bag.topics)) or 'none'})")
         topics = [_absolute(t) for t in args.topics] if args.topics is not None else sorted(bag.topics)
         unknown = [t for t in topics if t not in bag.topics]
         if unknown:
@@ -717,10 +723,17 @@ def _play(args: argparse.Namespace, argv: list[str]) -> int:
 
 
 def _info(args: argparse.Namespace) -> int:
+    """The bag's summary; of a damaged bag, the summary of its readable part (with a ``Damaged:`` line), then the
+    error, exit 2."""
     try:
         with open_bag(args.bag) as bag:
             print(format_info(bag))
     except BagError as exc:
+        try:
+            with open_bag(args.bag, salvage=True) as readable:
+                print(format_info(readable))
+        except BagError:
+            pass
         return _error(str(exc))
     return EXIT_OK
 
