@@ -6,6 +6,7 @@ CRC, so such damage is seen at all."""
 from __future__ import annotations
 
 import binascii
+import signal
 import struct
 from pathlib import Path
 
@@ -13,6 +14,7 @@ import pytest
 
 from contact_common.bag import BagError, BagWriter, make_qos, open_bag
 from contact_common.bag_cli import main
+from contact_common.testing import wait_until
 
 T0_NS = 1_700_000_000 * 10**9
 N = 1200  # 2 KiB strings: a chunk closes after 1 MiB, so 3 chunks
@@ -126,3 +128,46 @@ def test_empty_files_and_bags_without_messages(tmp_path, capsys):
     assert "Messages:          0" in capsys.readouterr().out
     assert main(["contact_bag", "play", str(tmp_path / "silent")]) == 2
     assert "the bag holds no messages (topics: /chatter)" in capsys.readouterr().err
+
+
+def complete_chunk_messages(data: bytes) -> int:
+    """Message records inside the chunks that are wholly in ``data`` (parsed here, independently)."""
+    count = 0
+    for offset, length, _ in chunks(data):
+        if offset + 9 + length > len(data):
+            continue
+        body = data[offset + 9 : offset + 9 + length]
+        (name_len,) = struct.unpack_from("<I", body, 28)
+        records, pos = body[32 + name_len + 8 :], 0
+        while pos + 9 <= len(records):
+            count += records[pos] == 0x05
+            pos += 9 + struct.unpack_from("<Q", records, pos + 1)[0]
+    return count
+
+
+@pytest.mark.dds
+def test_a_recorder_killed_mid_recording_leaves_its_complete_chunks_readable(ros, launch, tmp_path):
+    from rclpy.qos import QoSProfile, ReliabilityPolicy
+    from std_msgs.msg import String
+
+    topic, out = "/sigkill_stream", tmp_path / "killed"
+    pub = ros.publisher(String, topic, QoSProfile(depth=200, reliability=ReliabilityPolicy.RELIABLE))
+    recorder = launch("contact_bag", "record", "-o", out, topic)
+    ros.wait_for_subscribers(topic, timeout=30.0)
+    sent = [f"{i:06d} " + "x" * 100_000 for i in range(60)]  # ~100 kB each: a chunk per ~10 messages
+    for text in sent:
+        pub.publish(String(data=text))
+    mcap = out / "killed.mcap"
+    wait_until(lambda: mcap.is_file() and complete_chunk_messages(mcap.read_bytes()) >= 40, 30.0,
+               "four chunks on disk")
+    recorder.send(signal.SIGKILL)  # no footer, no summary, no metadata.yaml
+    recorder.wait(10.0)
+    with pytest.raises(BagError, match="truncated MCAP file"):
+        open_bag(out)
+    on_disk = complete_chunk_messages(mcap.read_bytes())
+    bag = open_bag(out, salvage=True)
+    got = []
+    with pytest.raises(BagError, match="damaged bag"):
+        got.extend(bag.deserialize(m).data for m in bag.messages())
+    assert len(got) >= on_disk >= 40
+    assert got == sent[: len(got)]  # in order, intact, nothing missing before the cut
