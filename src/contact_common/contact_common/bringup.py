@@ -13,6 +13,15 @@ Command line
     contact_launch GRAPH.yaml [-p NODE.PARAM:=VALUE ...] [--dry-run] [--log-dir DIR]
                    [--shutdown-timeout S] [--start-grace S] [--generate-launch OUT.launch.py]
 
+Respawn
+-------
+A node with ``respawn: true`` in the graph file (optional ``respawn_delay_s``, default 1 s, and
+``max_respawns``, default 5) is started again whenever it exits while the graph runs, after a
+back-off that doubles with each restart (``respawn_delay_s * 2**k``, at most 60 s).  Once its
+``max_respawns`` restarts are used up, its next exit counts as that of any other node: a
+required one stops the graph with exit 1.  The keys are validated strictly
+(:mod:`contact_common.graph`); the restarts are the supervisor's (:mod:`contact_common.supervisor`).
+
 Exit codes (details in :data:`~contact_common.graph.EXIT_CODES_HELP`, which ``contact_launch --help``
 prints): 0 the graph ended cleanly, 1 a required node failed or a node did not stop cleanly,
 2 cannot start (bad command line or graph file, a node that could not be spawned).

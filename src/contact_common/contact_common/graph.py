@@ -89,6 +89,8 @@ exit codes:
   2  cannot start: bad command line, invalid graph file, a node that could not be spawned
 Exits of nodes with `required: false` are reported and never change the exit code by
 themselves; when every node has exited and none was required, the code is 0.
+A node with `respawn: true` is started again when it exits (a doubling back-off, at most
+max_respawns times); only its exit after the last restart counts as above.
 No node is signalled while it is still starting: stopping waits (at most --start-grace)
 until each has reported its start (every node run by contact_common's node runner does),
 printed a line, or run that long."""
