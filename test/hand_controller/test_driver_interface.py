@@ -262,6 +262,33 @@ def test_watchdog_holds_when_the_stream_stops(driver):
     driver.ros.destroy(pub)
 
 
+def test_a_stream_that_stops_is_held_every_time_and_the_driver_keeps_serving(driver):
+    """Teleop-like: several messages (each preempting the last), then silence, three times over. Each loss is
+    held by the watchdog (not by the trajectory's end), and the driver lives on. (Once, the abort after the
+    preemptions logged from the call site that had logged them at another severity: rclpy's ValueError stopped
+    the control timer, and the next stream was never held.)"""
+    import time
+
+    from trajectory_msgs.msg import JointTrajectory
+
+    topic = f"{driver.ns}/arm_controller/joint_trajectory"
+    pub = driver.ros.publisher(JointTrajectory, topic)
+    driver.ros.wait_for_subscribers(topic, timeout=TIMEOUT)
+    held = "no trajectory on arm_controller/joint_trajectory for 0.3 s: holding position"
+    for loss in range(3):
+        for k in range(5):
+            pub.publish(JointTrajectory(joint_names=ARM, points=[point([0.2 + 0.1 * loss + 0.01 * k, 0, 0], 30.0)]))
+            time.sleep(0.02)
+        driver.ros.wait_until(lambda n=loss: driver.proc.output().count(held) > n, TIMEOUT, f"hold {loss + 1}")
+        assert driver.proc.alive(), driver.proc.output()
+    assert "Traceback" not in driver.proc.output()
+    states = driver.next_states(30)
+    assert max(s.position[0] for s in states) - min(s.position[0] for s in states) < 1e-3  # holding
+    driver.ros.destroy(pub)
+    result = driver.result(driver.send("arm_controller", goal(ARM, [point([0.1, 0.0, 0.0], 0.5)])))
+    assert result.result.error_code == 0, result.result.error_string  # still serving
+
+
 def _latched():
     from contact_common.qos import LATCHED
 

@@ -528,8 +528,13 @@ class DriverInterface:
             else:
                 handle.abort()
         if status.state != "succeeded":
-            level = self._log.info if status.state in ("canceled", "preempted") else self._log.warning
-            level(f"{run.controller}: {status.state}: {status.error_string or 'done'}")
+            # One call site per severity: rclpy refuses a call site that changes its severity (ValueError), which
+            # killed the control timer at the first abort after a preemption.
+            text = f"{run.controller}: {status.state}: {status.error_string or 'done'}"
+            if status.state in ("canceled", "preempted"):
+                self._log.info(text)
+            else:
+                self._log.warning(text)
         run.outcome.done.set_result(True)
 
     # ------------------------------------------------------------------ control loop

@@ -13,7 +13,8 @@ same answers on every run.
 Fault injection: ``disconnect()`` (the port vanishes, or with ``mode="silent"`` stays but never answers),
 ``corrupt_next(n)`` (the next n status packets fail their CRC), ``drop_next(n)`` (the next n status packets
 are never sent) and ``set_hardware_error(id, bits)``. Every instruction packet received is logged, as
-wire bytes and decoded, in ``bus.received`` so tests can assert on the exact byte stream.
+wire bytes and decoded, in ``bus.received`` (with its arrival time in ``bus.received_at``) so tests can assert on
+the exact byte stream.
 
 Timing: the emulator answers from a thread of the process that runs it, so on a busy machine a status packet
 can take far longer than a USB adapter's 16 ms latency timer; a driver talking to it should allow
@@ -512,6 +513,7 @@ class EmulatedBus:
         self.motors = {i: EmulatedMotor(i, model, positions_ticks.get(i, 2048.0)) for i in ids}
         self.realtime = realtime
         self.received: collections.deque[Packet] = collections.deque(maxlen=log_size)
+        self.received_at: collections.deque[float] = collections.deque(maxlen=log_size)  # time.monotonic() [s]
         self.sent: collections.deque[bytes] = collections.deque(maxlen=log_size)
         self._lock = threading.RLock()
         self._received_cv = threading.Condition(self._lock)
@@ -635,6 +637,7 @@ class EmulatedBus:
     def clear_log(self) -> None:
         with self._lock:
             self.received.clear()
+            self.received_at.clear()
             self.sent.clear()
 
     def wait_received(self, count: int, timeout_s: float = 1.0) -> bool:
@@ -669,6 +672,7 @@ class EmulatedBus:
     def _handle(self, packet: Packet) -> bytes:
         with self._lock:
             self.received.append(packet)
+            self.received_at.append(time.monotonic())
             self._received_cv.notify_all()
             if self.realtime:
                 now = time.monotonic()
