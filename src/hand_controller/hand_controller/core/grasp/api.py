@@ -42,6 +42,9 @@ from hand_controller.core.grasp.refine import Outcome, Problem, RefineConfig, St
 METHODS = ("wbr", "no_wbr", "baseline")
 MAX_CONTACTS = 4
 DEFAULT_FRICTION = 0.5
+# Largest Coulomb coefficient a request may give: real contacts stay below ~2; mu = 1e300 overflowed the friction
+# cones and held the QP solvers for 20-45 s per request (found by bench/fuzz.py).
+MAX_FRICTION = 10.0
 
 
 @dataclass
@@ -130,8 +133,9 @@ def validate(req: GraspRequest) -> Validated:
     if (np.linalg.norm(nrm, axis=1) < 1e-6).any():
         raise ContactError("INVALID_INPUT", "object cloud has zero normals")
     mu = float(req.friction)
-    if not np.isfinite(mu) or mu <= 0:
-        raise ContactError("INVALID_INPUT", f"friction must be a finite mu > 0, got {req.friction}")
+    if not (np.isfinite(mu) and 0 < mu <= MAX_FRICTION):
+        raise ContactError("INVALID_INPUT", f"friction must be a Coulomb coefficient mu in (0, {MAX_FRICTION:g}], got "
+                           f"{req.friction}")
     hand = grasp_hand(req.hand)
     c = np.asarray(req.contact_points, dtype=np.float64).reshape(-1, 3) if req.contact_points is not None else \
         np.zeros((0, 3))
