@@ -308,7 +308,8 @@ def fake_launch_api(monkeypatch):
     ``**kwargs`` to) would not accept, so a misspelt keyword fails here as it would there.
     """
     execute_process_kwargs = {"additional_env", "output", "on_exit", "cwd", "env", "prefix", "respawn",
-                              "respawn_delay", "sigterm_timeout", "sigkill_timeout", "emulate_tty", "log_cmd"}  # fmt: skip
+                              "respawn_delay", "sigterm_timeout", "sigkill_timeout", "emulate_tty",
+                              "log_cmd"}  # fmt: skip
 
     class Node(_Recorded):
         def __init__(self, *, executable, package=None, name=None, namespace=None, exec_name=None,
