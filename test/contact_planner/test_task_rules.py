@@ -272,3 +272,19 @@ def test_waypoints_are_of_the_request_frame_not_the_box():
     for w in wp(d.subtasks[0]):  # the box turns about its own centre; the frame's origin swings round it
         assert np.allclose(w[:3] + Rotation.from_quat(w[3:]).apply(cup.offset), cup.position, atol=1e-6)
     assert np.linalg.norm(wp(d.subtasks[0])[-1, :2] - frame[:2]) > 0.01
+
+
+@pytest.mark.parametrize(("change", "said"), [
+    # The cup's cloud 0.8 m below its box moved the box there, and the rules planned waypoints above the workspace
+    # (an INTERNAL_ERROR, found by bench/fuzz.py).
+    ({"points": np.random.default_rng(0).uniform(-0.05, 0.05, (64, 3))}, "outside its box"),
+    ({"size": np.array([1e300, 1e300, 1e300])}, "is over 10 m"),  # the rules' geometry overflowed
+    ({"pose": np.r_[1e12, 0.0, 0.0, 0.0, 0.0, 0.0, 1.0]}, "farther than 100 m"),
+])
+def test_objects_no_camera_perceives_are_invalid_input(change, said):
+    import dataclasses
+
+    objects = [dataclasses.replace(o, **change) if o.label == "cup" else o for o in kitchen()]
+    with pytest.raises(ContactError) as err:
+        TaskDecomposer().decompose("put the cup on the plate", objects)
+    assert err.value.code == error_code("INVALID_INPUT") and said in err.value.message and "obj_8" in err.value.message

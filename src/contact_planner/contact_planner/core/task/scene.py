@@ -29,6 +29,7 @@ PLASTICINE_WORDS = {"plasticine"}
 TABLE_WORDS = {"table"}
 MAX_OBJECT_SIZE_M = 10.0    # a perceived box larger than this along any axis is refused [m]
 MAX_OBJECT_RANGE_M = 100.0  # and so is an object (or point) farther than this from the base frame's origin [m]
+CLOUD_BOX_MARGIN_M = 0.05  # and a cloud whose extent is centred farther than this outside its box [m]
 
 
 @dataclass(frozen=True)
@@ -190,7 +191,9 @@ def _part_kind(words: list[str]) -> str:
 def check_perceived(p: Perceived) -> None:
     """Raises ``ValueError`` for an object no camera of a table-top robot perceives: a non-finite or zero-quaternion
     pose, a non-finite size or one over :data:`MAX_OBJECT_SIZE_M`, a position or point farther than
-    :data:`MAX_OBJECT_RANGE_M` from the base frame's origin (geometry on such boxes overflows)."""
+    :data:`MAX_OBJECT_RANGE_M` from the base frame's origin (geometry on such boxes overflows), or a cloud whose
+    extent is centred outside its box (a cloud 0.8 m from its cup moved the cup's box there, and the rules planned
+    waypoints above the workspace)."""
     pose = np.asarray(p.pose, dtype=float).reshape(7)
     size = np.asarray(p.size, dtype=float).reshape(3)
     if not (np.isfinite(pose).all() and np.isfinite(size).all()) or np.linalg.norm(pose[3:]) < 1e-9:
@@ -205,6 +208,14 @@ def check_perceived(p: Perceived) -> None:
         if len(pts) and (not np.isfinite(pts).all() or np.linalg.norm(pts, axis=1).max() > MAX_OBJECT_RANGE_M):
             raise ValueError(f"object {p.id!r}: its cloud has non-finite points or points farther than "
                              f"{MAX_OBJECT_RANGE_M:g} m from the base frame's origin")
+        if len(pts) >= 10:  # what box_offset centres the box on: the middle of the points' extent
+            q = pose[3:] / np.linalg.norm(pose[3:])
+            local = (pts - pose[:3]) @ Rotation.from_quat(q).as_matrix()
+            middle = (local.min(axis=0) + local.max(axis=0)) / 2
+            if np.any(np.abs(middle) > np.abs(size) / 2 + CLOUD_BOX_MARGIN_M):
+                raise ValueError(f"object {p.id!r}: its cloud is centred {np.round(middle, 3).tolist()} m from its "
+                                 f"pose (object frame), outside its box of {np.round(size, 3).tolist()} m: the cloud "
+                                 "and the pose / size disagree")
 
 
 class Scene:
