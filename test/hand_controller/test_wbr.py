@@ -153,6 +153,8 @@ def test_the_step_qp_is_solved_by_the_configured_solver():
     (dict(friction=1e300), "INVALID_INPUT"),  # overflowed the friction cones: 20-45 s in the QP solvers
     (dict(friction=10.5), "INVALID_INPUT"),
     (dict(target_wrench=np.zeros(6)), "INVALID_INPUT"),
+    (dict(target_wrench=np.array([0.0, 0.0, 1e300, 0.0, 0.0, 0.0])), "INVALID_INPUT"),  # forces overflowed to inf
+    (dict(target_wrench=np.array([0.0, 0.0, 1.0, 0.0, 0.0, 2e3])), "INVALID_INPUT"),
     (dict(points=np.zeros((0, 3)), normals=np.zeros((0, 3))), "INVALID_INPUT"),
     (dict(points=np.where(np.arange(2048)[:, None] == 5, np.nan, BOX[0])), "INVALID_INPUT"),
     (dict(contact_points=np.zeros((0, 3))), "INVALID_CONTACTS"),

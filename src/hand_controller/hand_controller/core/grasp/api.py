@@ -45,6 +45,10 @@ DEFAULT_FRICTION = 0.5
 # Largest Coulomb coefficient a request may give: real contacts stay below ~2; mu = 1e300 overflowed the friction
 # cones and held the QP solvers for 20-45 s per request (found by bench/fuzz.py).
 MAX_FRICTION = 10.0
+# Largest target wrench components a request may ask for: a 1e300 N wrench overflowed the fingertip forces and
+# torques to inf in a "successful" grasp (found by bench/fuzz.py).
+MAX_FORCE_N = 1e4
+MAX_TORQUE_NM = 1e3
 
 
 @dataclass
@@ -168,6 +172,9 @@ def validate(req: GraspRequest) -> Validated:
         wrench = np.concatenate([forces.sum(axis=0), np.cross(c, forces).sum(axis=0)])
     if np.linalg.norm(wrench) < 1e-12:
         raise ContactError("INVALID_INPUT", "target wrench is zero (and no contact forces imply one)")
+    if np.abs(wrench[:3]).max() > MAX_FORCE_N or np.abs(wrench[3:]).max() > MAX_TORQUE_NM:
+        raise ContactError("INVALID_INPUT", f"target wrench {wrench.tolist()} is beyond what a hand applies "
+                           f"(|F| components <= {MAX_FORCE_N:g} N, |tau| <= {MAX_TORQUE_NM:g} N m)")
     scale = cloud.radius if req.length_scale is None else float(req.length_scale)
     if not np.isfinite(scale) or scale <= 0:
         raise ContactError("INVALID_INPUT", f"length scale must be > 0, got {req.length_scale}")
