@@ -85,7 +85,8 @@ class GraspExecutorNode(Node):
                         for c in (*robot.end_effectors, *robot.fingertips)}
         declared_subscription(self, INTERFACE, "joint_states", JointState, self._on_state)
         declared_subscription(self, INTERFACE, "scene_cloud", PointCloud2, self._on_scene)
-        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute)
+        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute,  # results
+                                   result_timeout=60)  # kept 60 s, not 900 s: 2000 goals had grown the node 79 MiB
 
     def planner(self, arm: str) -> GraspExecutionPlanner:
         if arm not in self.planners:
