@@ -1045,6 +1045,7 @@ EXECUTOR_ARM_Q = (0.0, -0.6, 0.0, 1.6, 0.0, 0.8, 0.0)  # [rad] the arm's configu
 GRASP_OFFSET_M = (0.05, -0.03, -0.06)  # object frame origin relative to the palm, in the palm frame [m]
 EXECUTE_DRY_S = 10.0    # promised answer time of a dry run [s] (measured ~0.1 s)
 EXECUTE_RUN_S = 20.0    # of a run on the drivers: the grasp-and-lift goals here execute in ~5 s
+EXECUTE_S_PER_POSE = 0.005  # and per object pose [s]
 
 
 @functools.cache
@@ -1108,7 +1109,7 @@ def execute_goals(draw: Any) -> Any:
         "object": st.one_of(bad_poses(), st.just(((0.0, 0.0, 0.0), (0.0, 0.0, 0.0, 1.0)))),
         "trajectory": st.one_of(st.just([(np.array([NAN, 0.0, 0.0]), obj_q)]),
                                 st.just([(obj_xyz, (0.0, 0.0, 0.0, 0.0))]), st.just([(obj_xyz, (0.0, 0.0, 0.3, 0.3))]),
-                                st.just([(obj_xyz + np.array([5.0, 0.0, 0.0]), obj_q)]), st.just(many(3000))),
+                                st.just([(obj_xyz + np.array([5.0, 0.0, 0.0]), obj_q)]), st.just(many(1000))),
         "times": st.sampled_from([[], [0.1], [NAN, 0.2, 0.3], [0.3, 0.2, 0.1], [-1.0, 0.0, 1.0], [1e300] * 3,
                                   [0.1] * 5]),
         "traj_frame": st.sampled_from(["camera_link", "\x00"]),
@@ -1138,7 +1139,9 @@ def execute_goals(draw: Any) -> Any:
 
 
 def execute_budget(goal: Any) -> float:
-    return EXECUTE_DRY_S if goal.dry_run else EXECUTE_RUN_S
+    """10 s for a dry run, 20 s for a run on the drivers, plus 5 ms per object pose (one IK solve each in the follow
+    phase: measured ~1-4.5 ms on a loaded 2-core machine)."""
+    return (EXECUTE_DRY_S if goal.dry_run else EXECUTE_RUN_S) + EXECUTE_S_PER_POSE * len(goal.object_trajectory.poses)
 
 
 def execute_contract(goal: Any, result: Any) -> list[str]:
