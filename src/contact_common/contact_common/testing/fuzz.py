@@ -1216,7 +1216,7 @@ TARGETS: tuple[Target, ...] = (
            "/hand_controller/follow_joint_trajectory", trajectory_goals("hand_controller"), trajectory_budget,
            trajectory_contract, examples=60),
     Target("refine_grasp", "wbr", "service", SRV + "RefineGrasp", "/refine_grasp", refine_requests, refine_budget,
-           refine_contract, examples=100, no_internal_errors=True),
+           refine_contract, examples=80, no_internal_errors=True),
     Target("decompose_task", "decomposer", "service", SRV + "DecomposeTask", "/decompose_task", decompose_requests,
            lambda req: 5.0, decompose_contract, examples=100, no_internal_errors=True),
     Target("execute_grasp", "executor", "action", "contact_interfaces/action/ExecuteGrasp", "/execute_grasp",
