@@ -88,7 +88,8 @@ class GraspExecutorNode(Node):
         declared_subscription(self, INTERFACE, "joint_states", JointState,
                               lambda msg: self.state.update(zip(msg.name, msg.position, strict=False)))
         declared_subscription(self, INTERFACE, "scene_cloud", PointCloud2, self._on_scene)
-        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute)
+        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute,  # results
+                                   result_timeout=60)  # kept 60 s, not 900 s: 2000 goals had grown the node 79 MiB
 
     def planner(self, arm: str) -> GraspExecutionPlanner:
         if arm not in self.planners:

@@ -42,6 +42,13 @@ from hand_controller.core.grasp.refine import Outcome, Problem, RefineConfig, St
 METHODS = ("wbr", "no_wbr", "baseline")
 MAX_CONTACTS = 4
 DEFAULT_FRICTION = 0.5
+# Largest Coulomb coefficient a request may give: real contacts stay below ~2; mu = 1e300 overflowed the friction
+# cones and held the QP solvers for 20-45 s per request (found by bench/fuzz.py).
+MAX_FRICTION = 10.0
+# Largest target wrench components a request may ask for: a 1e300 N wrench overflowed the fingertip forces and
+# torques to inf in a "successful" grasp (found by bench/fuzz.py).
+MAX_FORCE_N = 1e4
+MAX_TORQUE_NM = 1e3
 
 
 @dataclass
@@ -130,8 +137,9 @@ def validate(req: GraspRequest) -> Validated:
     if (np.linalg.norm(nrm, axis=1) < 1e-6).any():
         raise ContactError("INVALID_INPUT", "object cloud has zero normals")
     mu = float(req.friction)
-    if not np.isfinite(mu) or mu <= 0:
-        raise ContactError("INVALID_INPUT", f"friction must be a finite mu > 0, got {req.friction}")
+    if not (np.isfinite(mu) and 0 < mu <= MAX_FRICTION):
+        raise ContactError("INVALID_INPUT", f"friction must be a Coulomb coefficient mu in (0, {MAX_FRICTION:g}], got "
+                           f"{req.friction}")
     hand = grasp_hand(req.hand)
     c = np.asarray(req.contact_points, dtype=np.float64).reshape(-1, 3) if req.contact_points is not None else \
         np.zeros((0, 3))
@@ -164,6 +172,9 @@ def validate(req: GraspRequest) -> Validated:
         wrench = np.concatenate([forces.sum(axis=0), np.cross(c, forces).sum(axis=0)])
     if np.linalg.norm(wrench) < 1e-12:
         raise ContactError("INVALID_INPUT", "target wrench is zero (and no contact forces imply one)")
+    if np.abs(wrench[:3]).max() > MAX_FORCE_N or np.abs(wrench[3:]).max() > MAX_TORQUE_NM:
+        raise ContactError("INVALID_INPUT", f"target wrench {wrench.tolist()} is beyond what a hand applies "
+                           f"(|F| components <= {MAX_FORCE_N:g} N, |tau| <= {MAX_TORQUE_NM:g} N m)")
     scale = cloud.radius if req.length_scale is None else float(req.length_scale)
     if not np.isfinite(scale) or scale <= 0:
         raise ContactError("INVALID_INPUT", f"length scale must be > 0, got {req.length_scale}")
