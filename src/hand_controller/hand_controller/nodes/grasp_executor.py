@@ -1,8 +1,7 @@
 """grasp_executor_node: the ``execute_grasp`` action — a refined grasp and an object trajectory become the arm and
 hand trajectories of ``hand_controller.core.arm.execution``, run phase by phase on the drivers' actions.
 
-Start state: the latest ``joint_states``; collision scene: the goal's ``scene_cloud``, else the latest ``scene_cloud``
-topic (base frame, no object); the goal's ``object_cloud`` is checked on the way to the pre-grasp pose.
+Start state: the latest ``joint_states``; scene: the goal's ``scene_cloud``, else the ``scene_cloud`` topic (no object).
 A phase sends the arm and hand trajectories together (times shifted by ``start_delay_s``), waits for both;
 ``dry_run`` returns them unsent. Position-controlled drivers: grasp torques go only with ``send_efforts``."""
 
@@ -82,9 +81,9 @@ class GraspExecutorNode(Node):
             raise NodeStartError(f"robot {self.p['robot']!r}: {exc}") from None
         self.state, self.scene = {}, None
         robot, prefix = self.planners[""].kin.robot, str(self.p["drivers_namespace"]).rstrip("/")
-        self.fjt_clients = {c: ActionClient(self, FollowJointTrajectory, f"{prefix}/{c}/follow_joint_trajectory"
-                                        if prefix else f"{c}/follow_joint_trajectory")
-                        for c in (*robot.end_effectors, *robot.fingertips)}
+        topic = "{}/follow_joint_trajectory" if not prefix else prefix + "/{}/follow_joint_trajectory"
+        self.fjt_clients = {c: ActionClient(self, FollowJointTrajectory, topic.format(c))
+                            for c in (*robot.end_effectors, *robot.fingertips)}
         declared_subscription(self, INTERFACE, "joint_states", JointState,
                               lambda msg: self.state.update(zip(msg.name, msg.position, strict=False)))
         declared_subscription(self, INTERFACE, "scene_cloud", PointCloud2, self._on_scene)
@@ -111,9 +110,7 @@ class GraspExecutorNode(Node):
             planner = self.planner(request.arm)
             if not request.dry_run and not self.state:
                 raise ContactError("EXECUTION_FAILED", "no joint_states from the drivers yet")
-            scene = request.scene_points if request.scene_points is not None else self.scene
-            plan = planner.plan(request, dict(self.state), scene, seed=int(self.p["seed"]),
-                                object_points=request.object_points)
+            plan = planner.plan(request, dict(self.state), self.scene, seed=int(self.p["seed"]))  # goal's clouds first
             fill_execution_result(result, plan, request.frame_id)
             if not request.dry_run:
                 t0 = time.monotonic()

@@ -347,8 +347,10 @@ class GraspExecutionPlanner:
         description's default pose). ``object_points``: the object's cloud at its start pose (base frame, m),
         optional; when given, the pre-grasp line is checked against it too (the arm and the open hand must not
         sweep through the object on the way to the pre-grasp pose). Raises ContactError as the module docstring
-        says."""
+        says. The request's own clouds (``scene_points``, ``object_points``), when it has them, come first."""
         kin, cfg = self.kin, self.config
+        scene_points = request.scene_points if request.scene_points is not None else scene_points
+        object_points = object_points if object_points is not None else request.object_points
         palm = pose_to_matrix(request.palm_pose)
         obj0 = pose_to_matrix(request.object_start_pose)
         hand_q, efforts = self._hand_targets(request)
