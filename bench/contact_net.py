@@ -32,8 +32,32 @@ with up to 4 contacts and the same program:
   its antipodal point) with one antipodal pair (2 contacts, the issue's baseline) and with two pairs (4
   contacts, as many as the network may use).
 
+Held-out heatmap quality (``--quality``, first; ``--heldout 0`` skips it): rigid examples of the training set's
+*held-out objects* (``--data``, split by object exactly as ``contact_net train`` split it: the checkpoint's
+seed and ``val_fraction``; at most 2 examples per object), each answered by the predictor with K = ``--samples``
+latent samples (the example's own hand, motion, region mask and friction; ``--view single``: only the points
+one camera sees from a random viewpoint, ``contact_net.training.data.partial_view``). Metrics
+(``contact_net.core.network.quality``), in the normalised object frame with ``--radius`` (default 0.1 = a tenth
+of the object's half-size) as the hit radius:
+
+- ``top1_hit``: the hottest point of one latent sample's heatmap (within the region mask) lies within the radius
+  of a true contact, averaged over samples and examples; ``top1_hit_any``: some of the K samples' does (how
+  well K proposals cover the one recorded contact set); ``topk_hit``: share of the k = 4 NMS peaks that do;
+  ``chance``: the share of region points within the radius (what a uniform heatmap scores on top1 and AP);
+- ``ap``: average precision of the heat as a score for "within the radius of a true contact";
+- ``force_cos``: cosine of the predicted and true force-map vectors at the true contacts;
+- ``posterior_top1_hit``: top-1 hit with z = the posterior mean given the true heatmap (full views only): far
+  above ``top1_hit`` when the network uses its latent, equal when the posterior has collapsed;
+- ``distinct_sets`` (mean, of K) and ``heat_corr`` (mean pairwise correlation of the K heatmaps): proposal
+  diversity (1 and 1.0 = every sample the same);
+- ``selected_hit`` / ``success``: share of the best proposal's selected contacts within the radius of a true
+  contact, and share of queries whose best residual is at most ``--threshold``, for the network's heatmap and
+  for the random-candidates ablation (the same wrench-aware selection among random points of the region): the
+  figure the heatmap must win, since the selection alone realises most wrenches.
+
     python bench/contact_net.py [--repeats 20] [--configs compact,paper] [--threads 1,2]
-    python bench/contact_net.py --quality [--checkpoint CKPT] [--objects 50] [--motions 2] [--threshold 0.05]
+    python bench/contact_net.py --quality [--checkpoint CKPT] [--heldout 200] [--view full|single]
+        [--objects 50] [--motions 2] [--threshold 0.05]
 """
 
 from __future__ import annotations
@@ -226,6 +250,94 @@ def quality(checkpoint: str | None, n_objects: int, n_motions: int, threshold: f
     return summary
 
 
+def heldout_examples(data_dir: str, seed: int, val_fraction: float, count: int, per_object: int = 2) -> list:
+    """Up to ``count`` rigid examples of the held-out objects of ``data_dir`` (stored order, ``per_object`` each)."""
+    from contact_net.core.synthesis.loader import ExampleStream
+    from contact_net.training.data import ObjectSplit, object_key
+
+    split = ObjectSplit(ExampleStream(data_dir, kinds=("rigid",), seed=seed, shuffle=False), True, val_fraction, seed)
+    out, per = [], {}
+    for ex in split:
+        key = object_key(ex)
+        if per.get(key, 0) >= per_object or len(ex.contacts) == 0:
+            continue
+        per[key] = per.get(key, 0) + 1
+        out.append(ex)
+        if len(out) >= count:
+            break
+    return out
+
+
+def _normalised(points: np.ndarray) -> np.ndarray:
+    c = points - points.mean(axis=0)
+    return c / max(float(np.abs(c).max()), 1e-9)
+
+
+def heldout_quality(checkpoint: str | None, data_dir: str, count: int, samples: int, radius: float, view: str,
+                    threshold: float, seed: int) -> dict:
+    """The held-out heatmap metrics of the module docstring, averaged over the examples."""
+    import torch
+
+    from contact_net.core.network import quality as q
+    from contact_net.core.network.checkpoint import load_checkpoint
+    from contact_net.core.network.model import encode_inputs
+    from contact_net.core.network.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+    from contact_net.training.data import partial_view
+
+    net = ContactPredictor(checkpoint, hand_cloud=hand_cloud_lookup())
+    rnd = ContactPredictor(checkpoint, hand_cloud=net.hand_cloud, forces=net.forces, selection="random")
+    train_cfg = load_checkpoint(net.checkpoint_path).train_config
+    split_seed = train_cfg.seed if train_cfg else 666
+    val_fraction = train_cfg.val_fraction if train_cfg else 0.1
+    t0 = time.perf_counter()
+    examples = heldout_examples(data_dir, split_seed, val_fraction, count)
+    print(f"{len(examples)} held-out rigid examples (split seed {split_seed}, {val_fraction:g} of the objects) "
+          f"in {time.perf_counter() - t0:.1f} s; view {view}")
+    rows = []
+    for i, ex in enumerate(examples):
+        rng = np.random.default_rng([seed, i])
+        if view == "single":
+            ex = partial_view(ex, rng)
+        query = ContactQuery(ex.points, ex.normals, ex.hand, motion=ex.motion, region_mask=ex.region_mask,
+                             physics=ex.physics)
+        qseed = int(rng.integers(2**31))
+        pred = net.predict(query, num_samples=samples, max_contacts=4, seed=qseed)
+        ablation = rnd.predict(query, num_samples=samples, max_contacts=4, seed=qseed)
+        xyz = _normalised(np.asarray(ex.points, np.float64))
+        allowed = np.asarray(ex.region_mask) > 0
+        region = q.contact_region(xyz, ex.contact_indices, radius)
+        row = {"chance": float(region[allowed].mean())}
+        hits = [q.top_hits(xyz, p.contact, region, 4, radius, allowed) for p in pred.proposals]
+        row["top1_hit"] = float(np.mean([h[0] for h in hits]))
+        row["top1_hit_any"] = float(max(h[0] for h in hits))
+        row["topk_hit"] = float(np.mean([h[1] for h in hits]))
+        row["ap"] = float(np.mean([q.average_precision(p.contact[allowed], region[allowed]) for p in pred.proposals]))
+        row["force_cos"] = float(np.mean([q.force_cosine(p.force, ex.forcemap, ex.contact_indices)
+                                          for p in pred.proposals]))
+        row["distinct_sets"] = q.distinct_sets([xyz[p.contact_indices] for p in pred.proposals], radius)
+        row["heat_corr"] = q.heat_correlation(np.stack([p.contact for p in pred.proposals]))
+        for key, res in (("network", pred), ("random_candidates", ablation)):
+            best = res.best
+            chosen = best.contact_indices
+            row[f"{key}_selected_hit"] = float(region[chosen].mean()) if len(chosen) else 0.0
+            row[f"{key}_success"] = float(best.wrench_residual <= threshold)
+        if ex.num_points == net.cfg.num_points:  # the posterior's view needs the network's own points
+            enc = encode_inputs(ex, net.cfg)
+            with torch.inference_mode():
+                cond = net.model.encode(torch.from_numpy(enc.channels).unsqueeze(0), net.hand_feature(ex.hand))
+                mu, _ = net.model.encode_posterior(cond, torch.from_numpy(ex.heatmap).float().unsqueeze(0))
+                heat = net.model.decode(cond, mu.unsqueeze(1))[0][0, 0].numpy()
+            row["posterior_top1_hit"] = q.top_hits(xyz, heat, region, 1, radius, allowed)[0]
+        rows.append(row)
+    keys = sorted({k for r in rows for k in r})
+    summary = {f"heldout_{k}": float(np.nanmean([r[k] for r in rows if k in r])) for k in keys}
+    summary.update(heldout_examples=len(rows), heldout_radius=radius, heldout_view=view, heldout_samples=samples)
+    print(f"held-out ({len(rows)} examples, radius {radius:g}, K = {samples}, view {view}):")
+    for k in keys:
+        print(f"  {k:34s} {summary['heldout_' + k]:.4f}")
+    return summary
+
+
 def write_card_block(card: Path, result: dict, argv: list[str]) -> None:
     """Replace the quality block of a model card (``contact_net.training.model_card.write_model_card``) with
     ``result``."""
@@ -275,14 +387,25 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--threshold", type=float, default=0.05)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--card", help="--quality: write the result into this MODEL_CARD.md's quality block")
+    p.add_argument("--data", default="data/contact_net/reference", help="--quality: the training set (held-out "
+                   "objects) [data/contact_net/reference]")
+    p.add_argument("--heldout", type=int, default=200, help="--quality: held-out examples (0 = skip) [200]")
+    p.add_argument("--radius", type=float, default=0.1, help="--quality: hit radius, normalised units [0.1]")
+    p.add_argument("--view", choices=("full", "single"), default="full",
+                   help="--quality: held-out clouds whole or as one camera sees them [full]")
     args = p.parse_args(argv)
     if args.quality:
         import torch
 
         torch.set_num_threads(2)
-        result = {"mode": "quality", **quality(args.checkpoint, args.objects, args.motions, args.threshold,
-                                                args.seed, args.samples)}
-        if args.card:
+        result: dict = {"mode": "quality"}
+        if args.heldout > 0:
+            result.update(heldout_quality(args.checkpoint, args.data, args.heldout, args.samples, args.radius,
+                                          args.view, args.threshold, args.seed))
+        if args.objects > 0:
+            result.update(quality(args.checkpoint, args.objects, args.motions, args.threshold, args.seed,
+                                  args.samples))
+        if args.card and args.objects > 0:
             write_card_block(Path(args.card), result, argv if argv is not None else sys.argv[1:])
     else:
         with tempfile.TemporaryDirectory() as tmp:

@@ -3,6 +3,7 @@
     contact_net train --data DATA_DIR --config compact --out runs/compact --steps 20000
     contact_net train --data DATA_DIR --out runs/compact --resume runs/compact/last.safetensors
     contact_net train ... --stop-after 2000     # train in chunks: saves, exits, resume later (any machine)
+    contact_net train --data DATA_DIR --config CFG --out runs/ft --init runs/compact/last.safetensors  # fine-tune
 
 The library entry point is :func:`train`, which takes any re-iterable of
 :class:`~contact_net.core.example.Example` (a list, the shard loader's dataset) and a hand-cloud lookup, so the
@@ -53,6 +54,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--config", default="compact", help="preset (paper, compact) or YAML file [compact]")
     p.add_argument("--out", help="run folder (checkpoints, metrics.jsonl, loss.png, MODEL_CARD.md)")
     p.add_argument("--resume", help="resumable checkpoint (last.safetensors) to continue from")
+    p.add_argument("--init", help="checkpoint of the same network whose weights start a new training "
+                   "(fine-tuning: fresh optimiser and schedule)")
     p.add_argument("--steps", type=int, help="total optimiser steps (overrides the config)")
     p.add_argument("--stop-after", type=int, help="stop (and save) after this many steps of this invocation")
     p.add_argument("--batch-size", type=int)
@@ -99,7 +102,7 @@ def main(argv: list[str] | None = None) -> int:
     train_data, val_data = open_shards(args.data, cfg.seed, cfg.val_fraction)
     command = "contact_net train " + " ".join(shlex.quote(a) for a in (sys.argv[2:] if argv is None else argv))
     result = train(train_data, net, cfg, args.out, val_data=val_data, resume=args.resume,
-                   stop_after=args.stop_after, progress=not args.no_progress, command=command)
+                   stop_after=args.stop_after, progress=not args.no_progress, command=command, init=args.init)
     card = write_model_card(result.out_dir, args.data)
     summary = {"step": result.step, "out": str(result.out_dir), "wall_time_s": round(result.wall_time_s, 1),
                "total_train_time_s": round(result.total_train_time_s, 1), "interrupted": result.interrupted,

@@ -96,7 +96,8 @@ def prepare_batch(examples: Sequence[Example], hands: HandCloudFn, net: NetConfi
     """Examples → network tensors: ``obj (B, N, 25)``, ``heat (B, N)``, ``force (B, N, 3)``, the distinct hand
     clouds ``hand (H, Nh, 6)`` and ``hand_index (B,)`` (which hand each example uses).
 
-    With ``augment``: the ground-truth heatmap becomes the contact hint in ``hint_prob`` of the examples, a
+    With ``augment``: a rigid example is cut to one camera's view with ``partial_view_prob``
+    (:func:`partial_view`), the ground-truth heatmap becomes the contact hint in ``hint_prob`` of the examples, a
     rigid example's region mask is replaced by all ones with ``region_all_ones_prob``, and every physical
     property is marked absent with ``physics_dropout``.
     """
@@ -108,6 +109,9 @@ def prepare_batch(examples: Sequence[Example], hands: HandCloudFn, net: NetConfi
     hand_names: list[str] = []
     hand_index = []
     for ex in examples:
+        if augment and ex.object_type == "rigid" and train.partial_view_prob > 0 \
+                and rng.random() < train.partial_view_prob:
+            ex = partial_view(ex, rng, train.partial_view_distance)
         if ex.num_points != net.num_points:
             ex = subset(ex, resample_indices(ex.num_points, net.num_points, rng))
         hint = ex.heatmap if augment and rng.random() < train.hint_prob else None
@@ -127,6 +131,41 @@ def prepare_batch(examples: Sequence[Example], hands: HandCloudFn, net: NetConfi
 
     return {"obj": t(objs), "hand": t([hands(name) for name in hand_names]), "heat": t(heats), "force": t(forces),
             "hand_index": torch.tensor(hand_index, dtype=torch.long, device=device)}
+
+
+def visible_indices(points: np.ndarray, normals: np.ndarray, camera: np.ndarray) -> np.ndarray:
+    """Indices of the points (m) a pinhole camera at ``camera`` (3,) sees: Open3D's hidden-point removal (Katz et
+    al. 2007) over the cloud, keeping only points whose outward normal faces the camera."""
+    import open3d as o3d
+
+    pts = np.asarray(points, dtype=np.float64)
+    cam = np.asarray(camera, dtype=np.float64)
+    cloud = o3d.geometry.PointCloud(o3d.utility.Vector3dVector(pts))
+    dist = float(np.linalg.norm(pts - cam, axis=1).max())
+    _, idx = cloud.hidden_point_removal(cam, 100.0 * dist)
+    idx = np.sort(np.asarray(idx, dtype=np.int64))
+    facing = ((cam - pts[idx]) * np.asarray(normals, dtype=np.float64)[idx]).sum(1) > 0
+    return idx[facing]
+
+
+def partial_view(ex: Example, rng: np.random.Generator, distance: tuple[float, float] = (2.0, 4.0),
+                 tries: int = 4, min_points: int = 64) -> Example:
+    """The example as one camera sees it: the points visible (:func:`visible_indices`) from a viewpoint in a
+    uniformly random direction from the cloud's centroid, at ``distance`` × the cloud's radius (largest distance
+    from the centroid). Contacts out of view are dropped; the view is re-drawn (up to ``tries`` times) until at
+    least one contact and ``min_points`` points are visible, else the example is returned whole."""
+    pts = np.asarray(ex.points, dtype=np.float64)
+    centre = pts.mean(axis=0)
+    radius = float(np.linalg.norm(pts - centre, axis=1).max())
+    contacts = ex.contacts
+    for _ in range(tries):
+        direction = rng.normal(size=3)
+        direction /= max(float(np.linalg.norm(direction)), 1e-12)
+        camera = centre + direction * radius * rng.uniform(*distance)
+        idx = visible_indices(pts, ex.normals, camera)
+        if len(idx) >= min_points and (len(contacts) == 0 or np.isin(contacts, idx).any()):
+            return subset(ex, idx)
+    return ex
 
 
 def subset(ex: Example, idx: np.ndarray) -> Example:

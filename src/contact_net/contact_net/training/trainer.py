@@ -160,10 +160,12 @@ class Trainer:
 def train(train_data: Iterable[Example], net: NetConfig, cfg: TrainConfig, out_dir: str | Path, *,
           hand_cloud: HandCloudFn | None = None, val_data: Iterable[Example] | None = None,
           resume: str | Path | None = None, stop_after: int | None = None, progress: bool = True,
-          command: str | None = None) -> TrainResult:
+          command: str | None = None, init: str | Path | None = None) -> TrainResult:
     """Train until ``cfg.steps`` (or ``stop_after`` steps of this call), writing under ``out_dir`` (module doc).
 
-    ``command`` (the CLI's command line) is recorded in the checkpoints for the model card.
+    ``init``: a checkpoint of the same network whose weights start this training (fine-tuning: a fresh
+    optimiser and schedule from step 0, unlike ``resume``). ``command`` (the CLI's command line) is recorded in
+    the checkpoints for the model card.
     """
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
@@ -173,6 +175,13 @@ def train(train_data: Iterable[Example], net: NetConfig, cfg: TrainConfig, out_d
     trainer = Trainer(net, cfg, hand_cloud or default_hand_cloud, device)
     stream = BatchStream(train_data, cfg.batch_size)
     log_path = out / "metrics.jsonl"
+    if resume is not None and init is not None:
+        raise ValueError("give either resume (continue a training) or init (start one from weights), not both")
+    if init is not None:
+        start = load_checkpoint(init)
+        if start.net_config != net:
+            raise ValueError(f"{init} holds a {start.net_config.name!r} network that differs from the configured one")
+        trainer.model.load_state_dict(start.model_state)
     if resume is not None:
         state = trainer.restore(resume)
         stream.restore(state.get("stream", {}))

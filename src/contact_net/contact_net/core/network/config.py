@@ -167,9 +167,18 @@ class TrainConfig:
     kl_coef: float = 0.05
     kl_start: float = 1e-7
     kl_warmup_steps: int = 5_000  # the KL weight rises linearly from kl_start to kl_coef over these steps
+    # Free bits (Kingma et al. 2016, "Improved variational inference with inverse autoregressive flow"), against
+    # posterior collapse: each latent dimension's batch-mean KL below this many nats is not penalised, so the
+    # posterior may carry up to latent_dim × this without cost and the decoder has a reason to read z (0 = off).
+    kl_free_bits: float = 0.0
     hint_prob: float = 0.3  # share of training samples whose channels 10-11 carry the gt heatmap as a hint
     region_all_ones_prob: float = 0.0  # rigid: replace the region mask by all ones (when the loader does not)
     physics_dropout: float = 0.1  # share of samples fed with every property absent (trains Γ's "absent" input)
+    # Single-view augmentation (what a robot's one camera sees): in this share of the rigid samples only the
+    # points visible from a random viewpoint are kept (contacts out of view dropped; the view is re-drawn
+    # until one contact is visible), then resampled to num_points as the predictor does (training.data).
+    partial_view_prob: float = 0.0
+    partial_view_distance: tuple[float, float] = (2.0, 4.0)  # camera distance range, × the cloud's radius
     # Bookkeeping.
     log_every: int = 20
     eval_every: int = 1_000
@@ -183,6 +192,11 @@ class TrainConfig:
     def __post_init__(self) -> None:
         if self.steps < 0 or self.batch_size < 1 or self.lr <= 0:
             raise ValueError("steps must be >= 0, batch_size >= 1 and lr > 0")
+        if self.kl_free_bits < 0 or not 0.0 <= self.partial_view_prob <= 1.0:
+            raise ValueError("kl_free_bits must be >= 0 and partial_view_prob in [0, 1]")
+        lo, hi = self.partial_view_distance
+        if not 1.0 < lo <= hi:
+            raise ValueError(f"partial_view_distance must be (lo, hi) with 1 < lo <= hi, got {(lo, hi)}")
         if self.optimizer_dtype not in ("float32", "bfloat16", "float16"):
             raise ValueError(f"optimizer_dtype must be float32, bfloat16 or float16, got {self.optimizer_dtype!r}")
 

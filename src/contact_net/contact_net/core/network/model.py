@@ -322,15 +322,24 @@ class ContactNet(nn.Module):
 # ---------------------------------------------------------------------------------------------------------------
 
 
-def kl_to_standard_normal(mu: Tensor, log_sigma: Tensor) -> Tensor:
-    """KL(N(μ, σ) ‖ N(0, I)) summed over latent dimensions, averaged over the batch."""
-    kl = 0.5 * (mu.pow(2) + torch.exp(2.0 * log_sigma) - 1.0 - 2.0 * log_sigma).sum(-1)
-    return kl.mean()
+def kl_to_standard_normal(mu: Tensor, log_sigma: Tensor, free_bits: float = 0.0) -> Tensor:
+    """KL(N(μ, σ) ‖ N(0, I)) summed over latent dimensions, averaged over the batch.
+
+    With ``free_bits`` λ > 0 (nats), each dimension's batch-mean KL counts as max(KL_d, λ): below λ it has no
+    gradient (the free-bits objective of Kingma et al. 2016).
+    """
+    kl_d = 0.5 * (mu.pow(2) + torch.exp(2.0 * log_sigma) - 1.0 - 2.0 * log_sigma).mean(0)
+    if free_bits > 0:
+        kl_d = kl_d.clamp_min(free_bits)
+    return kl_d.sum()
 
 
 def contact_loss(out: NetOutput, heatmap: Tensor, forcemap: Tensor, kl_weight: float,
                  train: TrainConfig) -> dict[str, Tensor]:
     """docs/REFERENCE.md §1.3: ``w_kl · (√(1 + KL²) − 1) + w_h · MSE(heatmap) + w_f · MSE(force map)``.
+
+    With ``train.kl_free_bits`` the KL in the penalty is the free-bits one (:func:`kl_to_standard_normal`); the
+    reported ``kl`` is always the plain KL.
 
     ``heatmap (B, N)`` in [0, 1], ``forcemap (B, N, 3)`` with largest norm 1. With ``train.heatmap_pos_weight``
     p > 0 both squared errors are weighted per point by ``1 + p · heatmap`` (normalised to a mean weight of 1
@@ -338,7 +347,9 @@ def contact_loss(out: NetOutput, heatmap: Tensor, forcemap: Tensor, kl_weight: f
     predicting no contact anywhere. The reported ``heat_mse``/``force_mse`` are always the unweighted MSEs.
     """
     kl = kl_to_standard_normal(out.mu, out.log_sigma) if out.mu is not None else heatmap.new_zeros(())
-    kl_robust = torch.sqrt(1.0 + kl * kl) - 1.0
+    kl_term = (kl_to_standard_normal(out.mu, out.log_sigma, train.kl_free_bits)
+               if out.mu is not None and train.kl_free_bits > 0 else kl)
+    kl_robust = torch.sqrt(1.0 + kl_term * kl_term) - 1.0
     heat_err = (out.heatmap[:, 0] - heatmap).pow(2)
     force_err = (out.force[:, 0] - forcemap).pow(2).mean(-1)
     if train.heatmap_pos_weight > 0:
