@@ -11,7 +11,17 @@ import torch
 
 from contact_net.core.network.checkpoint import load_checkpoint
 from contact_net.core.network.config import NetConfig, TrainConfig
-from contact_net.training.data import BatchStream, ObjectSplit, is_held_out, object_key, prepare_batch, subset
+from contact_net.core.network.model import kl_to_standard_normal
+from contact_net.training.data import (
+    BatchStream,
+    ObjectSplit,
+    is_held_out,
+    object_key,
+    partial_view,
+    prepare_batch,
+    subset,
+    visible_indices,
+)
 from contact_net.training.metrics_log import read_log
 from contact_net.training.model_card import QUALITY_BEGIN, export_checkpoint, write_model_card
 from contact_net.training.trainer import train
@@ -122,3 +132,64 @@ def test_prepare_batch_resamples_and_hints(boxes, hand_lookup):
     assert (batch["obj"][..., 11] == 1).all() and (batch["obj"][..., 19:25] == 0).all()
     assert torch.allclose(batch["obj"][1, :, 10], batch["heat"][1])
     json.dumps(CFG.to_dict())
+
+
+def test_free_bits_leave_a_small_kl_unpenalised():
+    mu = torch.zeros(4, 8, requires_grad=True)
+    log_sigma = torch.zeros(4, 8)
+    assert float(kl_to_standard_normal(mu, log_sigma).detach()) == 0.0
+    floored = kl_to_standard_normal(mu + 0.1, log_sigma, free_bits=0.05)  # 0.005 nats per dimension < 0.05
+    assert float(floored.detach()) == pytest.approx(8 * 0.05)
+    floored.backward()
+    assert float(mu.grad.abs().max()) == 0.0  # below the floor: no pull towards the prior
+    big = torch.full((4, 8), 2.0)
+    plain = float(kl_to_standard_normal(big, log_sigma))
+    assert float(kl_to_standard_normal(big, log_sigma, 0.05)) == pytest.approx(plain)
+    with pytest.raises(ValueError):
+        TrainConfig(kl_free_bits=-1.0)
+
+
+def test_partial_view_keeps_what_one_camera_sees(boxes):
+    ex = boxes[0]
+    pts = ex.points.astype(np.float64)
+    centre = pts.mean(0)
+    far = centre + np.array([10.0, 0.0, 0.0]) * np.abs(pts - centre).max()
+    idx = visible_indices(pts, ex.normals, far)
+    assert len(idx) > 0 and (ex.normals[idx, 0] > 0).all()  # only the faces turned towards +x
+    plus_x = np.flatnonzero(np.isclose(pts[:, 0], pts[:, 0].max(), atol=1e-6))
+    assert np.isin(plus_x, idx).mean() > 0.9  # ... and nearly all of the facing face
+    views = [partial_view(ex, np.random.default_rng(s)) for s in range(6)]
+    cut = [v for v in views if v.num_points < ex.num_points]
+    assert cut, "some views must hide part of the box"
+    for v in cut:
+        assert len(v.contacts) >= 1 and set(map(tuple, v.points[v.contacts])) <= set(map(tuple, ex.points[ex.contacts]))
+    again = partial_view(ex, np.random.default_rng(0))
+    assert np.array_equal(again.points, views[0].points)  # seeded
+    with pytest.raises(ValueError):
+        TrainConfig(partial_view_prob=1.5)
+
+
+def test_prepare_batch_cuts_views_and_resamples(boxes, hand_lookup):
+    rigid = [b for b in boxes if b.object_type == "rigid"][:2]
+    batch = prepare_batch(rigid, hand_lookup, NetConfig.preset("compact"), CFG.replace(partial_view_prob=1.0),
+                          np.random.default_rng(1))
+    assert batch["obj"].shape == (2, 2048, 25)
+    whole = prepare_batch(rigid, hand_lookup, NetConfig.preset("compact"), CFG.replace(partial_view_prob=1.0),
+                          np.random.default_rng(1), augment=False)
+    assert not torch.equal(batch["obj"][..., :3], whole["obj"][..., :3])
+
+
+def test_init_starts_from_a_checkpoints_weights(boxes, hand_lookup, tmp_path):
+    net = NetConfig.preset("compact")
+    first = train(boxes[:6], net, CFG.replace(steps=2, seed=1), tmp_path / "a", hand_cloud=hand_lookup, progress=False)
+    start = load_checkpoint(first.out_dir / "last.safetensors").model_state
+    train(boxes[:6], net, CFG.replace(steps=0, seed=2), tmp_path / "b", hand_cloud=hand_lookup, progress=False,
+          init=first.out_dir / "last.safetensors")
+    copied = load_checkpoint(tmp_path / "b" / "last.safetensors")
+    assert copied.step == 0
+    for key, value in start.items():
+        assert torch.equal(value, copied.model_state[key]), key
+    other = NetConfig.preset("compact").__class__(**{**net.__dict__, "decoder_hidden": 16, "name": "other"})
+    with pytest.raises(ValueError, match="differs"):
+        train(boxes[:6], other, CFG.replace(steps=0), tmp_path / "c", hand_cloud=hand_lookup, progress=False,
+              init=first.out_dir / "last.safetensors")
