@@ -47,7 +47,7 @@ net:
   decoder_hidden: 32
   motion_normalisation: max_norm
 train:
-  steps: 1600
+  steps: 800
   batch_size: 16
   lr: 0.0005
   lr_final_fraction: 0.1
@@ -60,7 +60,7 @@ train:
   heatmap_pos_weight: 10.0
   kl_coef: 0.05
   kl_start: 1.0e-07
-  kl_warmup_steps: 800
+  kl_warmup_steps: 400
   kl_free_bits: 0.05
   hint_prob: 0.3
   region_all_ones_prob: 0.0
@@ -69,7 +69,7 @@ train:
   partial_view_distance: [2.0, 4.0]
   log_every: 20
   eval_every: 400
-  save_every: 200
+  save_every: 100
   eval_examples: 256
   val_fraction: 0.1
   optimizer_dtype: float32
