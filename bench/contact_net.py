@@ -321,7 +321,7 @@ def heldout_quality(checkpoint: str | None, data_dir: str, count: int, samples: 
             chosen = best.contact_indices
             row[f"{key}_selected_hit"] = float(region[chosen].mean()) if len(chosen) else 0.0
             row[f"{key}_success"] = float(best.wrench_residual <= threshold)
-        if ex.num_points == net.cfg.num_points:  # the posterior's view needs the network's own points
+        if view == "full" and ex.num_points == net.cfg.num_points:  # the posterior needs the network's own points
             enc = encode_inputs(ex, net.cfg)
             with torch.inference_mode():
                 cond = net.model.encode(torch.from_numpy(enc.channels).unsqueeze(0), net.hand_feature(ex.hand))
