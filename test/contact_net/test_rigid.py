@@ -189,3 +189,14 @@ def test_derive_refuses_a_record_whose_cloud_changed(results):
     moved.arrays["contact_points"] = record.arrays["contact_points"] + np.float32(0.01)
     with pytest.raises(ValueError, match="do not match the derived cloud"):
         rigid.derive(moved)
+
+
+def test_derive_reindexes_contacts_to_a_slightly_different_cloud(results):
+    """A re-sampled cloud that differs by a few points shifts the indices: the stored points are the truth."""
+    record = results["leap_hand"].records[0]
+    shifted = Record(record.kind, record.meta, dict(record.arrays))
+    idx = np.asarray(record.arrays["contact_indices"])
+    shifted.arrays["contact_indices"] = ((idx.astype(np.int64) + 1) % 2048).astype(idx.dtype)
+    ex = rigid.derive(shifted)
+    assert np.array_equal(ex.contacts, idx)
+    assert np.array_equal(ex.heatmap, rigid.derive(record).heatmap)
