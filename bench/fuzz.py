@@ -17,14 +17,11 @@ from __future__ import annotations
 import argparse
 import faulthandler
 import json
-import os
 import signal
 import sys
-import tempfile
 import time
-from pathlib import Path
 
-from contact_common.testing import Launcher, RosHarness, claim_domain_id, isolated_env
+from contact_common.testing import BenchSession
 from contact_common.testing.fuzz import TARGETS, FuzzReport, NodeSet, run_target
 
 
@@ -59,25 +56,15 @@ def main() -> int:
     faulthandler.register(signal.SIGUSR1, all_threads=True)  # kill -USR1 <pid>: where is it?
 
     targets = [t for t in TARGETS if args.only is None or t.name in args.only]
-    domain, lock = claim_domain_id()
-    env = isolated_env(domain)
-    os.environ.update({k: v for k, v in env.items() if k.startswith(("ROS_", "FAST"))})
-    log_dir = Path(tempfile.mkdtemp(prefix="contact_fuzz_"))
-    launcher = Launcher(env, log_dir)
-    ros = RosHarness("fuzz_bench")
-    node = NodeSet(launcher, ros)
-
     rows = []
-    try:
+    with BenchSession("fuzz") as session:
+        node = NodeSet(session.launcher, session.ros)
         for t in targets:
             proc = node(t.node)
-            report = run_target(ros, t, n=args.n, alive=proc.alive, pid=proc.pid, margin_s=args.margin,
+            report = run_target(session.ros, t, n=args.n, alive=proc.alive, pid=proc.pid, margin_s=args.margin,
                                 seed=args.seed, progress=progress_bar(args.n, t.name))
             rows.append((report.summary(), report.violations))
-    finally:
-        ros.close()
-        leftovers = launcher.stop_all()
-        lock.close()
+    leftovers, log_dir = session.leftovers, session.log_dir
 
     head = f"{'target':30s} {'requests':>8s} {'ok':>6s} {'violations':>10s} {'crashes':>7s} {'p99 s':>7s} " \
            f"{'max s':>7s} {'RSS +MiB':>8s}  failures by code"

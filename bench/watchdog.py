@@ -22,17 +22,15 @@ from __future__ import annotations
 
 import argparse
 import json
-import os
 import re
 import struct
-import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 import yaml
 
-from contact_common.testing import Launcher, RosHarness, claim_domain_id, isolated_env, repo_root
+from contact_common.testing import BenchSession, Launcher, RosHarness, repo_root
 
 HOLD_RE = re.compile(r"\[WARN\] \[(\d+)\.(\d+)\] \[[^\]]*\]: hand_controller: no trajectory on "
                      r"hand_controller/joint_trajectory for [0-9.e-]+ s: holding position")
@@ -132,20 +130,10 @@ def main() -> int:
     parser.add_argument("--messages", type=int, default=5, help="messages streamed before each loss (default 5)")
     parser.add_argument("--backends", nargs="+", default=["fake", "leap_dynamixel"], choices=["fake", "leap_dynamixel"])
     args = parser.parse_args()
-    domain, lock = claim_domain_id()
-    env = isolated_env(domain)
-    os.environ.update({k: v for k, v in env.items() if k.startswith(("ROS_", "FAST"))})
-    tmp = Path(tempfile.mkdtemp(prefix="contact_watchdog_"))
-    launcher = Launcher(env, tmp)
-    ros = RosHarness("watchdog_bench")
     results = []
-    try:
+    with BenchSession("watchdog") as s:
         for name in args.backends:
-            results.append(run_backend(name, args, launcher, ros, tmp))
-    finally:
-        ros.close()
-        launcher.stop_all()
-        lock.close()
+            results.append(run_backend(name, args, s.launcher, s.ros, s.log_dir))
     print(f"watchdog_timeout_s {args.timeout:g} s; stream at {args.rate:g} Hz; latency from the last message")
     print(f"{'backend':16s} {'measure':9s} {'n':>4s} {'p50 ms':>8s} {'p99 ms':>8s} {'max ms':>8s} {'p99-timeout':>12s}")
     for r in results:

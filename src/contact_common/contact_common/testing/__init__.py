@@ -548,6 +548,34 @@ class Launcher:
         return leftovers
 
 
+class BenchSession:
+    """A ROS session for a benchmark script (outside pytest): its own domain (exported to this process), a
+    :class:`Launcher` logging under a fresh temporary ``log_dir`` and a :class:`RosHarness`. Use as a context
+    manager; on exit the harness closes, every launched process stops (``leftovers``: those that would not) and
+    the domain is released."""
+
+    def __init__(self, name: str) -> None:
+        import tempfile
+
+        self.domain, self._lock = claim_domain_id()
+        env = isolated_env(self.domain)
+        os.environ.update({k: v for k, v in env.items() if k.startswith(("ROS_", "FAST"))})
+        self.log_dir = Path(tempfile.mkdtemp(prefix=f"contact_{name}_"))
+        self.launcher = Launcher(env, self.log_dir)
+        self.ros = RosHarness(f"{name}_bench")
+        self.leftovers: list[str] = []
+
+    def __enter__(self) -> BenchSession:
+        return self
+
+    def __exit__(self, *_exc: object) -> None:
+        try:
+            self.ros.close()
+            self.leftovers = self.launcher.stop_all()
+        finally:
+            self._lock.close()
+
+
 @pytest.fixture
 def launch(ros_env: dict[str, str], tmp_path: Path) -> Iterator[Launcher]:
     """Start node executables as subprocesses; all are stopped at teardown.
