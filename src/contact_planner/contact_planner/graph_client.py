@@ -94,6 +94,12 @@ def _wait(future: Any, timeout_s: float, what: str) -> Any:
     return future.result()
 
 
+def _other_points(objects: Any, obj: Any) -> np.ndarray:
+    """(N, 3) every perceived object's points but ``obj``'s (their frame)."""
+    others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
+    return np.concatenate(others) if others else np.zeros((0, 3), np.float32)
+
+
 def _checked(response: Any, what: str) -> Any:
     if not response.success:
         raise StageFailure(code_name(response.error_code), f"{what}: {response.message}")
@@ -173,8 +179,7 @@ class GraphClient:
         points, normals = cloud_xyz_normals(obj.cloud)
         t_obj = pose_to_matrix(obj.pose)
         local = transform_points(invert_transform(t_obj), points)
-        others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
-        obstacles = np.concatenate(others) if others else np.zeros((0, 3), np.float32)
+        obstacles = _other_points(objects, obj)
         if len(obstacles):  # what the object rests on or leans against is touching it, not in its way
             near, _ = cKDTree(points).query(obstacles, distance_upper_bound=self.config.support_clearance_m)
             obstacles = obstacles[~np.isfinite(near)]
@@ -262,9 +267,8 @@ class GraphClient:
         # What the arm must not hit: every other object as perceived (its support included), and the object
         # itself on the way to the pre-grasp pose.
         frame = plan["object"].header.frame_id
-        others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != plan["object"].id]
         goal.object_cloud = points_to_cloud(plan["points"], frame)
-        goal.scene_cloud = points_to_cloud(np.concatenate(others) if others else np.zeros((0, 3), np.float32), frame)
+        goal.scene_cloud = points_to_cloud(_other_points(objects, plan["object"]), frame)
 
         def feedback(msg: Any) -> None:
             if msg.feedback.phase not in ("", "plan") and not dry_run:

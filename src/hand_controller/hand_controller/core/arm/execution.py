@@ -261,13 +261,16 @@ class GraspExecutionPlanner:
         cfg = self.config
         self.hand_controller = self.kin.hand_group
 
-        def limits(names: Sequence[str], accel: float) -> tuple[np.ndarray, np.ndarray]:
-            v = np.array([robot.limits[n].velocity for n in names], dtype=float)
+        def limits(names: Sequence[str], accel: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+            """(velocity, acceleration, (lower, upper) positions) per joint."""
+            lim = [robot.limits[n] for n in names]
+            v = np.array([x.velocity for x in lim], dtype=float)
             v = np.where(np.isfinite(v) & (v > 0), v, cfg.default_velocity) * cfg.velocity_scale
-            return v, np.full(len(names), accel)
+            bounds = np.array([[x.lower, x.upper] for x in lim], dtype=float).T
+            return v, np.full(len(names), accel), bounds
 
-        self._arm_v, self._arm_a = limits(self.kin.joint_names, cfg.arm_acceleration)
-        self._hand_v, self._hand_a = limits(self.kin.hand_joint_names, cfg.hand_acceleration)
+        self._arm_v, self._arm_a, self._arm_bounds = limits(self.kin.joint_names, cfg.arm_acceleration)
+        self._hand_v, self._hand_a, self._hand_bounds = limits(self.kin.hand_joint_names, cfg.hand_acceleration)
         self._hand_iq = np.array([self.kin.model.joints[self.kin.model.getJointId(n)].idx_q
                                   for n in self.kin.hand_joint_names], dtype=int)
         self.open_hand = np.array([robot.default_pose.get(self.hand_controller, {}).get(n, 0.0)
@@ -436,10 +439,7 @@ class GraspExecutionPlanner:
         span = float(np.abs(step).max())
         if size <= 0.0 or span < 1e-9:
             return hand_q.copy()
-        limits = self.kin.robot.limits
-        lo = np.array([limits[n].lower for n in self.kin.hand_joint_names])
-        hi = np.array([limits[n].upper for n in self.kin.hand_joint_names])
-        return np.clip(hand_q + size * step / span, lo, hi)
+        return np.clip(hand_q + size * step / span, *self._hand_bounds)
 
     @staticmethod
     def _offset(palm: np.ndarray, distance: float, direction_palm: np.ndarray) -> np.ndarray:
@@ -491,15 +491,15 @@ class GraspExecutionPlanner:
     def _arm_trajectory(self, configs: Sequence[np.ndarray], *, min_s: float = 0.0, waypoints: bool = False
                         ) -> JointTrajectoryData:
         qs = np.array([self.kin.arm_positions(q) for q in configs])
-        return self._trajectory(self.kin.arm_group, self.kin.joint_names, qs, self._arm_v, self._arm_a, min_s,
-                                waypoints=waypoints)
+        return self._trajectory(self.kin.arm_group, self.kin.joint_names, qs, self._arm_v, self._arm_a,
+                                self._arm_bounds, min_s, waypoints=waypoints)
 
     def _hand_trajectory(self, qs: Sequence[np.ndarray], *, min_s: float = 0.0, final_effort=None, hold_effort=None
                          ) -> JointTrajectoryData | None:
         if self.hand_controller is None:
             return None
         traj = self._trajectory(self.hand_controller, self.kin.hand_joint_names, np.array(qs), self._hand_v,
-                                self._hand_a, min_s)
+                                self._hand_a, self._hand_bounds, min_s)
         effort = hold_effort if hold_effort is not None else final_effort
         if effort is None:
             return traj
@@ -512,13 +512,11 @@ class GraspExecutionPlanner:
                                    efforts, traj.waypoint_indices)
 
     def _trajectory(self, controller: str, names: tuple[str, ...], qs: np.ndarray, vmax: np.ndarray,
-                    amax: np.ndarray, min_s: float, *, waypoints: bool = False) -> JointTrajectoryData:
+                    amax: np.ndarray, bounds: np.ndarray, min_s: float, *, waypoints: bool = False
+                    ) -> JointTrajectoryData:
         times, pos, vel, at = time_parameterise(qs, vmax, amax, self.config.grid_step_rad)
         # The spline through waypoints on a joint limit (IK clamps to it) overshoots it by a hair between them.
-        limits = self.kin.robot.limits
-        lower = np.array([limits[n].lower if n in limits else -np.inf for n in names])
-        upper = np.array([limits[n].upper if n in limits else np.inf for n in names])
-        pos = np.clip(pos, lower, upper)
+        pos = np.clip(pos, *bounds)
         duration = max(float(times[-1]), float(min_s), self.config.min_hold_s)
         if len(times) == 1:  # no motion: hold for the duration
             times, pos, vel = np.array([0.0, duration]), np.repeat(pos, 2, axis=0), np.zeros((2, len(names)))
