@@ -11,6 +11,15 @@ thread count (1, 2; ``torch.set_num_threads``), the median over ``--repeats`` of
   with the hand feature cached per hand name, and per sample the wrench-aware contact selection — NMS
   candidates, greedy non-negative least squares — and the friction-cone program).
 
+- ``reference``: a straightforward forward pass measured in the same run, per thread count: the paper
+  configuration (untrained, K = 1, no cache), batch norm as trained (not folded), and plain-torch sampling and
+  grouping — farthest-point sampling as a torch loop, the torch ball query, the three nearest neighbours by a full
+  distance matrix and ``topk`` (``contact_net.core.network.pointnet.plain_torch_geometry``: no compiled kernels).
+  Each row also prints its K = 1 network and query times as a ratio to it (``*_ratio``: the median over rounds
+  that time the reference and then the row's two passes back to back, at the row's thread count, so that load
+  drifting on a shared machine cancels): machines of one kind differ by 2.5-3x in absolute times, a ratio
+  compares across them.
+
 Targets on the 2-core development machine: compact ≤ 25 ms per query on 1 thread, paper ≤ 150 ms on 2.
 
 Quality (``--quality``): ``--objects`` meshes of pybullet_data's ``random_urdfs`` (never trained on:
@@ -55,9 +64,24 @@ of the object's half-size) as the hit radius:
   for the random-candidates ablation (the same wrench-aware selection among random points of the region): the
   figure the heatmap must win, since the selection alone realises most wrenches.
 
+Mode coverage (``--quality``; ``--groups 0`` skips it): ``--groups`` queries with several ground-truth contact
+sets each (up to ``--sets``, at least 2), generated here, seeded, by the rigid synthesis' query groups: per query
+an object recipe sampled afresh (not from the training set), a training hand in turn, a wrench (a quarter of them
+from force-closure sets) and the distinct contact sets of that hand that each realise it, every one validated in
+pybullet (``contact_net.core.synthesis.rigid``). The predictor answers each query with K = ``--samples`` latent
+samples; per query, the share of its ground-truth sets that at least one proposal hits
+(``contact_net.core.network.quality.mode_coverage``, radius ``--radius``):
+
+- ``modes_network_same``: a proposal's selected contacts are the same set; ``modes_network_cover``: they include
+  every contact of the set (within the radius); ``_k1``: the first proposal alone (what K adds over one);
+- ``modes_network_heat_cover``: the 4 NMS peaks of a proposal's heatmap cover the set (the network's diversity
+  without the selection);
+- ``modes_random_candidates_*``: the same figures for the random-candidates ablation; ``modes_modes``: ground-truth
+  sets per query; ``*_distinct_sets``: distinct contact sets among the K proposals.
+
     python bench/contact_net.py [--repeats 20] [--configs compact,paper] [--threads 1,2]
     python bench/contact_net.py --quality [--checkpoint CKPT] [--heldout 200] [--view full|single]
-        [--objects 50] [--motions 2] [--threshold 0.05]
+        [--groups 24] [--sets 4] [--objects 50] [--motions 2] [--threshold 0.05]
 """
 
 from __future__ import annotations
@@ -116,6 +140,47 @@ def _network(model, obj, hand, z) -> None:
         model.decode(model.encode(obj, model.encode_hand(hand)), z)
 
 
+def reference_pass(hand):
+    """The straightforward reference forward pass (module docstring) as a no-argument callable."""
+    import torch
+
+    from contact_net.core.network.config import NetConfig
+    from contact_net.core.network.model import ContactNet, encode_inputs
+    from contact_net.core.network.pointnet import plain_torch_geometry
+    from contact_net.core.synthesis.synthetic import box_example
+
+    cfg = NetConfig.preset("paper")
+    torch.manual_seed(0)
+    model = ContactNet(cfg).eval()  # batch norm as trained, not folded
+    obj = torch.from_numpy(encode_inputs(box_example(0), cfg).channels).unsqueeze(0)
+    z = torch.randn(1, 1, cfg.latent_dim, generator=torch.Generator().manual_seed(0))
+
+    def run() -> None:
+        with plain_torch_geometry():
+            _network(model, obj, hand, z)
+
+    return run
+
+
+def paired_ratios(reference, fns: dict, pairs: int) -> tuple[float, dict[str, float]]:
+    """(median reference ms, per name the median over ``pairs`` rounds of fn time / reference time), each round
+    timing the reference and then every fn back to back: on a shared machine the load drifts between rows, much
+    less within one round."""
+    for fn in (reference, *fns.values()):
+        fn()
+    ref_times, ratios = [], {name: [] for name in fns}
+    for _ in range(pairs):
+        t0 = time.perf_counter()
+        reference()
+        ref = time.perf_counter() - t0
+        ref_times.append(ref)
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            ratios[name].append((time.perf_counter() - t0) / ref)
+    return 1e3 * statistics.median(ref_times), {name: statistics.median(r) for name, r in ratios.items()}
+
+
 def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> list[dict]:
     import torch
 
@@ -127,6 +192,8 @@ def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> 
 
     example = box_example(0)
     hand, hand_name = hand_cloud_or_standin("leap_hand")
+    hand_t = torch.from_numpy(hand).unsqueeze(0)
+    reference = reference_pass(hand_t)
     rows = []
     for name in configs:
         cfg = NetConfig.preset(name)
@@ -136,7 +203,6 @@ def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> 
         model = model.for_inference()
         predictor = ContactPredictor(ckpt, hand_cloud=lambda _n: hand)
         obj = torch.from_numpy(encode_inputs(example, cfg).channels).unsqueeze(0)
-        hand_t = torch.from_numpy(hand).unsqueeze(0)
         query = ContactQuery(example.points, example.normals, "bench_hand", motion=example.motion,
                              physics=example.physics)
         for t in threads:
@@ -148,10 +214,16 @@ def latency(configs: list[str], threads: list[int], repeats: int, tmp: Path) -> 
                 row[f"network_k{k}_ms"] = median_ms(partial(_network, model, obj, hand_t, z), repeats)
                 row[f"query_k{k}_ms"] = median_ms(partial(predictor.predict, query, num_samples=k, seed=0),
                                                   max(3, repeats // 2))
+            z1 = torch.randn(1, 1, cfg.latent_dim, generator=torch.Generator().manual_seed(0))
+            row["reference_ms"], ratios = paired_ratios(reference, {
+                "network_k1": partial(_network, model, obj, hand_t, z1),
+                "query_k1": partial(predictor.predict, query, num_samples=1, seed=0)}, max(5, repeats // 2))
+            row.update({f"{key}_ratio": value for key, value in ratios.items()})
             rows.append(row)
             print(f"{name:8s} threads={t}  network K=1 {row['network_k1_ms']:7.1f} ms  K=10 "
                   f"{row['network_k10_ms']:7.1f} ms   query K=1 {row['query_k1_ms']:7.1f} ms  K=10 "
-                  f"{row['query_k10_ms']:7.1f} ms", flush=True)
+                  f"{row['query_k10_ms']:7.1f} ms   reference {row['reference_ms']:6.1f} ms; / reference: network K=1 "
+                  f"{row['network_k1_ratio']:.3f}  query K=1 {row['query_k1_ratio']:.3f}", flush=True)
     print(f"(hand cloud: {hand_name}; {torch.__version__}, median of {repeats})")
     return rows
 
@@ -338,6 +410,85 @@ def heldout_quality(checkpoint: str | None, data_dir: str, count: int, samples: 
     return summary
 
 
+TRAINING_HANDS = ("leap_hand", "kg3_gripper", "parallel_gripper")
+
+
+def grouped_queries(count: int, sets: int, seed: int, force_closure: float = 0.25) -> list[list]:
+    """``count`` queries with several ground-truth contact sets each, made here by the rigid synthesis' query
+    groups (``contact_net.core.synthesis.rigid``, validated in pybullet) on freshly sampled object recipes
+    (seeded by ``seed``, not the training set's), the training hands in turn: a list of groups, each the
+    derived examples of one query's sets (at least two)."""
+    from contact_net.core.synthesis import objects, rigid
+
+    rng = np.random.default_rng([seed, 0x6D0DE5])
+    out: list[list] = []
+    tries = 0
+    while len(out) < count and tries < 4 * count:
+        hand = TRAINING_HANDS[tries % len(TRAINING_HANDS)]
+        tries += 1
+        task = {"kind": "rigid", "recipe": objects.sample_recipe(rng), "scale": objects.sample_scales(rng, 1)[0],
+                "hand": hand, "seed": int(rng.integers(2**31)), "count": 2 * sets,
+                "config": {"group_sets": sets, "force_closure_fraction": force_closure, "give_up_after": 60}}
+        groups: dict[int, list] = {}
+        for record in rigid.generate(task).records:
+            groups.setdefault(record.meta["group"], []).append(record)
+        for group in groups.values():
+            if len(group) >= 2 and len(out) < count:
+                out.append([rigid.derive(r) for r in group])
+    return out
+
+
+def mode_quality(checkpoint: str | None, n_groups: int, sets: int, samples: int, radius: float, seed: int) -> dict:
+    """Mode coverage on :func:`grouped_queries` (module docstring), averaged over the queries."""
+    from contact_net.core.network import quality as q
+    from contact_net.core.network.predictor import ContactPredictor, ContactQuery, hand_cloud_lookup
+
+    net = ContactPredictor(checkpoint, hand_cloud=hand_cloud_lookup())
+    rnd = ContactPredictor(checkpoint, hand_cloud=net.hand_cloud, forces=net.forces, selection="random")
+    t0 = time.perf_counter()
+    groups = grouped_queries(n_groups, sets, seed)
+    print(f"{len(groups)} grouped queries ({sum(len(g) for g in groups)} ground-truth contact sets, up to {sets} "
+          f"per query) generated in {time.perf_counter() - t0:.1f} s")
+    rows = []
+    for i, group in enumerate(groups):
+        ex = group[0]
+        query = ContactQuery(ex.points, ex.normals, ex.hand, motion=ex.motion, region_mask=ex.region_mask,
+                             physics=ex.physics)
+        qseed = int(np.random.default_rng([seed, 0x6D0DE5, i]).integers(2**31))
+        pred = net.predict(query, num_samples=samples, max_contacts=4, seed=qseed)
+        ablation = rnd.predict(query, num_samples=samples, max_contacts=4, seed=qseed)
+        xyz = _normalised(np.asarray(ex.points, np.float64))
+        allowed = np.asarray(ex.region_mask) > 0
+        modes = [xyz[e.contacts] for e in group]
+        row = {"modes": float(len(modes))}
+        for key, res in (("network", pred), ("random_candidates", ablation)):
+            chosen = [xyz[p.contact_indices] for p in res.proposals]
+            row[f"{key}_same"] = q.mode_coverage(modes, chosen, radius, "same")
+            row[f"{key}_cover"] = q.mode_coverage(modes, chosen, radius, "cover")
+            row[f"{key}_cover_k1"] = q.mode_coverage(modes, chosen[:1], radius, "cover")
+            row[f"{key}_distinct_sets"] = float(q.distinct_sets(chosen, radius))
+        peaks = [xyz[q.nms_peaks(xyz, p.contact, 4, radius, allowed)] for p in pred.proposals]
+        row["network_heat_cover"] = q.mode_coverage(modes, peaks, radius, "cover")
+        row["network_heat_cover_k1"] = q.mode_coverage(modes, peaks[:1], radius, "cover")
+        rows.append(row)
+    keys = sorted({k for r in rows for k in r})
+    summary = {f"modes_{k}": float(np.nanmean([r[k] for r in rows])) if rows else float("nan") for k in keys}
+    summary.update(modes_queries=len(rows), modes_radius=radius, modes_samples=samples)
+    print(f"mode coverage ({len(rows)} queries, {summary.get('modes_modes', float('nan')):.2f} ground-truth sets "
+          f"per query, radius {radius:g}, K = {samples}): share of a query's sets hit by at least one proposal")
+    print(f"  {'':38s} same set   covered   covered, K = 1   distinct sets")
+    for label, key in (("network, wrench-aware selection", "network"),
+                       ("random candidates, same selection", "random_candidates")):
+        print(f"  {label:38s} {summary.get(f'modes_{key}_same', float('nan')):8.3f}  "
+              f"{summary.get(f'modes_{key}_cover', float('nan')):8.3f}  "
+              f"{summary.get(f'modes_{key}_cover_k1', float('nan')):13.3f}   "
+              f"{summary.get(f'modes_{key}_distinct_sets', float('nan')):.2f}")
+    heat, heat_k1 = summary.get("modes_network_heat_cover", float("nan")), summary.get("modes_network_heat_cover_k1",
+                                                                                        float("nan"))
+    print(f"  {'network heatmap, 4 NMS peaks':38s} {'':8s}  {heat:8.3f}  {heat_k1:13.3f}")
+    return summary
+
+
 def write_card_block(card: Path, result: dict, argv: list[str]) -> None:
     """Replace the quality block of a model card (``contact_net.training.model_card.write_model_card``) with
     ``result``."""
@@ -391,6 +542,9 @@ def main(argv: list[str] | None = None) -> int:
                    "objects) [data/contact_net/reference]")
     p.add_argument("--heldout", type=int, default=200, help="--quality: held-out examples (0 = skip) [200]")
     p.add_argument("--radius", type=float, default=0.1, help="--quality: hit radius, normalised units [0.1]")
+    p.add_argument("--groups", type=int, default=24, help="--quality: grouped queries for mode coverage, "
+                   "generated here (0 = skip) [24]")
+    p.add_argument("--sets", type=int, default=4, help="--quality: contact sets sought per grouped query [4]")
     p.add_argument("--view", choices=("full", "single"), default="full",
                    help="--quality: held-out clouds whole or as one camera sees them [full]")
     args = p.parse_args(argv)
@@ -402,6 +556,8 @@ def main(argv: list[str] | None = None) -> int:
         if args.heldout > 0:
             result.update(heldout_quality(args.checkpoint, args.data, args.heldout, args.samples, args.radius,
                                           args.view, args.threshold, args.seed))
+        if args.groups > 0:
+            result.update(mode_quality(args.checkpoint, args.groups, args.sets, args.samples, args.radius, args.seed))
         if args.objects > 0:
             result.update(quality(args.checkpoint, args.objects, args.motions, args.threshold, args.seed,
                                   args.samples))

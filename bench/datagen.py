@@ -17,6 +17,7 @@ divided by the measured 1 → 2 speed-up; size: kept count × measured bytes per
 meta) plus the manifest.
 
     python bench/datagen.py [--rigid 400] [--cloth 4] [--plasticine 4] [--rope 16] [--workers 2]
+        [--sets-per-query 4 --force-closure 0.25]     # the grouped rigid generator (query groups)
 
 Prints a table, then one JSON line last. The machine is shared: read the rates with the load average.
 """
@@ -116,6 +117,11 @@ def main() -> int:
     parser.add_argument("--rope", type=int, default=16)
     parser.add_argument("--seed", type=int, default=1)
     parser.add_argument("--workers", type=int, default=2, help="the second Ray run's workers")
+    parser.add_argument("--sets-per-query", type=int, default=1,
+                        help="rigid: contact sets per query (> 1: the grouped generator, contact_net generate "
+                             "--sets-per-query) [1]")
+    parser.add_argument("--force-closure", type=float, default=0.0,
+                        help="rigid: share of force-closure queries (contact_net generate --force-closure) [0]")
     parser.add_argument("--target", default="rigid=22500,cloth=800,plasticine=800,rope=400",
                         help="the set to project (default %(default)s)")
     args = parser.parse_args()
@@ -126,12 +132,13 @@ def main() -> int:
     load_before = os.getloadavg()
     with tempfile.TemporaryDirectory(prefix="contact_net_bench_") as tmp:
         root = Path(tmp)
+        groups = {"sets_per_query": args.sets_per_query, "force_closure": args.force_closure}
         cfg = datagen.GenerateConfig(rigid=args.rigid, examples_per_object=args.examples_per_object,
-                                     seed=args.seed, shard_size=max(1, args.rigid // 4))
+                                     seed=args.seed, shard_size=max(1, args.rigid // 4), **groups)
         # One job per task, at least one per worker: every worker process imports and loads its hands.
         warm = datagen.GenerateConfig(rigid=2 * args.examples_per_object * args.workers,
                                       examples_per_object=args.examples_per_object, seed=args.seed + 1000,
-                                      job_seconds=0.01)
+                                      job_seconds=0.01, **groups)
         runs = [rigid_run(1, cfg, warm, root), rigid_run(args.workers, cfg, warm, root)]
         one, many = runs
         speedup = many["examples_per_s"] / one["examples_per_s"]
@@ -159,6 +166,12 @@ def main() -> int:
         print(f"rigid  {r['workers']} Ray worker(s): {r['examples_per_s']:6.1f} examples/s  ({r['kept']} kept of "
               f"{r['requested']} requested in {r['wall_s']:.1f} s; Ray start-up {r['ray_startup_s']:.1f} s)")
     for r in runs:
+        r["examples_per_s_per_worker"] = r["examples_per_s"] / r["workers"]
+        groups = int(r["stats"].get("groups", 0))
+        extra = (f"; {groups} query groups, {r['kept'] / groups:.2f} sets per group, "
+                 f"{groups / r['wall_s'] / r['workers']:.2f} groups/s per worker") if groups else ""
+        print(f"rigid  {r['workers']} worker(s): {r['examples_per_s_per_worker']:6.2f} examples/s per worker{extra}")
+    for r in runs:
         print(f"       {r['workers']} worker(s): workers busy {100 * r['busy_fraction']:.0f} % of the wall time, "
               f"jobs got {100 * r['cpu_share']:.0f} % of a core each, {r['job_cpu_s']:.1f} CPU s in jobs")
     # Contention-corrected: each run's wall time scaled by the CPU share its jobs got (idle workers and Ray's
@@ -182,7 +195,8 @@ def main() -> int:
           f"{projected_s / 3600:.2f} h on {args.workers} workers at the measured speed-up "
           f"({serial_s / 3600:.2f} h on one core), {projected_bytes / 1e6:.1f} MB")
     print(json.dumps({
-        "bench": "datagen", "cpu_cores": os.cpu_count(), "load_average": [load_before[0], load_after[0]],
+        "bench": "datagen", "cpu_cores": os.cpu_count(), "sets_per_query": args.sets_per_query,
+        "force_closure": args.force_closure, "load_average": [load_before[0], load_after[0]],
         "rigid_examples_per_s_per_core": one["examples_per_s"], "ray_speedup": speedup,
         "ray_workers": args.workers, "ray_speedup_contention_corrected": cpu_bound,
         "ray_startup_s": one["ray_startup_s"], "rigid_runs": runs,

@@ -135,3 +135,21 @@ def test_overwrite_replaces_another_request(uninterrupted, tmp_path):
     assert summary.shards_written == 1 and dataset_format.Dataset(out).counts() == {"rope": 3}
     assert sorted(p.name for p in (out / dataset_format.SHARD_DIR).iterdir()) == ["rope-00000.jsonl.gz",
                                                                        "rope-00000.safetensors"]
+
+
+def test_grouped_request_configures_its_rigid_tasks_and_keeps_earlier_plans():
+    plain = datagen.GenerateConfig(rigid=40, seed=2)
+    grouped = datagen.GenerateConfig(rigid=40, seed=2, sets_per_query=4, force_closure=0.25)
+    plain_plan, grouped_plan = datagen.make_plan(plain), datagen.make_plan(grouped)
+    assert all("config" not in t for t in plain_plan.tasks)
+    assert all(t["config"] == {"group_sets": 4, "force_closure_fraction": 0.25} for t in grouped_plan.tasks)
+    assert [{k: v for k, v in t.items() if k != "config"} for t in grouped_plan.tasks] == plain_plan.tasks
+    assert plain_plan.sha256 != grouped_plan.sha256
+    # the committed reference set was made before these options: its plan (and so its resumption) is unchanged
+    from pathlib import Path
+
+    manifest = json.loads((Path(__file__).parents[2] / "data/contact_net/reference/manifest.json").read_text())
+    cfg = datagen.GenerateConfig(**{k: tuple(v) if k == "hands" else v for k, v in manifest["config"].items()})
+    assert datagen.make_plan(cfg).sha256 == manifest["plan_sha256"]
+    with pytest.raises(ValueError, match="force-closure"):
+        datagen.GenerateConfig(rigid=4, force_closure=1.5)

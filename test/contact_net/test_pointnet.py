@@ -135,3 +135,32 @@ def test_folding_batch_norm_keeps_eval_outputs():
     fold_batchnorm(net)
     assert all(layer.bn is None for layer in net.layers)
     assert torch.allclose(net(x)[0], before, atol=1e-4)
+
+
+def test_plain_torch_geometry_gives_the_compiled_paths_results(monkeypatch):
+    # the bench's reference pass: same network output without the compiled kernels, which it must not call
+    from contact_net.core.network import kernels, pointnet
+    from contact_net.core.network.config import NetConfig
+    from contact_net.core.network.model import ContactNet, encode_inputs
+    from contact_net.core.synthesis.synthetic import box_example
+
+    cfg = NetConfig.preset("compact")
+    torch.manual_seed(0)
+    model = ContactNet(cfg).eval()
+    gen = torch.Generator().manual_seed(1)
+    obj = torch.from_numpy(encode_inputs(box_example(0), cfg).channels).unsqueeze(0)
+    hand = torch.rand(1, cfg.num_points, 6, generator=gen)
+    z = torch.randn(1, 1, cfg.latent_dim, generator=gen)
+    with torch.no_grad():
+        compiled = model.decode(model.encode(obj, model.encode_hand(hand)), z)
+
+    def refuse(*_args, **_kwargs):
+        raise AssertionError("a compiled kernel ran inside plain_torch_geometry")
+
+    monkeypatch.setattr(pointnet, "farthest_point_indices", refuse)
+    monkeypatch.setattr(kernels, "three_nearest", refuse)
+    with pointnet.plain_torch_geometry(), torch.no_grad():
+        plain = model.decode(model.encode(obj, model.encode_hand(hand)), z)
+    assert pointnet._COMPILED_CPU
+    for a, b in zip(compiled, plain):
+        torch.testing.assert_close(a, b, rtol=1e-4, atol=1e-5)

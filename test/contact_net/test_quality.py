@@ -10,9 +10,11 @@ import pytest
 from contact_net.core.network.quality import (
     average_precision,
     contact_region,
+    covers,
     distinct_sets,
     force_cosine,
     heat_correlation,
+    mode_coverage,
     nms_peaks,
     same_set,
     top_hits,
@@ -117,3 +119,21 @@ def test_heat_correlation(cloud):
     other = kernel_heat(pts, contacts[1:2])
     assert heat_correlation(np.stack([h, other])) < 0.2
     assert heat_correlation(np.stack([np.full(len(pts), 0.2)] * 3)) == pytest.approx(1.0)
+
+
+def test_mode_coverage_counts_the_modes_some_proposal_hits(cloud):
+    pts = cloud[0]
+    modes = [pts[[5, 700]], pts[[1500, 1900]], pts[[300, 1200, 1800]]]
+    assert mode_coverage(modes, modes, RADIUS) == 1.0  # one proposal per mode
+    assert mode_coverage(modes, [modes[1]] * 10, RADIUS) == pytest.approx(1 / 3)  # collapsed onto one mode
+    assert mode_coverage(modes, [modes[2], modes[0]], RADIUS) == pytest.approx(2 / 3)
+    far = [pts[[i]] for i in range(0, 2048, 97) if not any(covers(pts[[i]], m, RADIUS) for m in modes)]
+    assert mode_coverage(modes, far, RADIUS) == 0.0
+    # "cover": a proposal holding a mode and more hits it; "same" needs the same set
+    extra = next(i for i in range(2048) if not any(covers(pts[[i]], m, RADIUS) for m in modes))
+    bigger = np.concatenate([modes[0], pts[[extra]]])
+    assert mode_coverage(modes, [bigger], RADIUS, match="cover") == pytest.approx(1 / 3)
+    assert mode_coverage(modes, [bigger], RADIUS, match="same") == 0.0
+    assert np.isnan(mode_coverage([], modes, RADIUS))
+    with pytest.raises(ValueError):
+        mode_coverage(modes, modes, RADIUS, match="near")

@@ -58,6 +58,8 @@ class GenerateConfig:
     plasticine_per_object: int = 100  # seed paper, section II.C (deformable.plasticine.PLASTICINE_EXAMPLES_PER_OBJECT)
     rope_per_object: int = 20
     deformable_task_size: int = 5  # deformable examples per generator task
+    sets_per_query: int = 1  # rigid: contact sets sought per query (> 1: query groups, rigid.RigidConfig.group_sets)
+    force_closure: float = 0.0  # rigid: share of queries from force-closure sets (RigidConfig.force_closure_fraction)
     job_seconds: float = 1.0  # the work a Ray job should hold (several tasks per job for fast kinds)
 
     def __post_init__(self) -> None:
@@ -67,13 +69,15 @@ class GenerateConfig:
         if self.seed < 0:
             raise ValueError("--seed must be >= 0")
         for name in ("shard_size", "examples_per_object", "cloth_per_object", "plasticine_per_object",
-                     "rope_per_object", "deformable_task_size"):
+                     "rope_per_object", "deformable_task_size", "sets_per_query"):
             if getattr(self, name) < 1:
                 raise ValueError(f"{name} must be >= 1")
         refused = [h for h in self.hands if h in EVALUATION_ONLY_HANDS]
         if refused:
             raise ValueError(f"hand(s) {', '.join(refused)} are reserved for evaluation (the paper's unseen hand) "
                              f"and never enter training data")
+        if not 0.0 <= self.force_closure <= 1.0:
+            raise ValueError("--force-closure must be in [0, 1]")
         if self.rigid and not self.hands:
             raise ValueError("rigid examples need at least one hand")
 
@@ -85,6 +89,9 @@ class GenerateConfig:
 
 # Fields that change how work is scheduled, never what is written (not part of the plan's identity).
 _SCHEDULING_ONLY = ("job_seconds",)
+# Fields added later, left out of the plan's identity at their default, so that the plans of earlier requests
+# (the reference set's manifest) keep their hash.
+_LATER_DEFAULTS = {"sets_per_query": 1, "force_closure": 0.0}
 # Rough single-core costs (s per example, measured here) that size jobs; they only affect scheduling.
 _SECONDS_PER_EXAMPLE = {"rigid": 0.05, "cloth": 2.0, "plasticine": 1.0, "rope": 0.2}
 
@@ -113,7 +120,8 @@ class Plan:
     def __post_init__(self) -> None:
         import hashlib
 
-        config = {k: v for k, v in self.config.to_json().items() if k not in _SCHEDULING_ONLY}
+        config = {k: v for k, v in self.config.to_json().items()
+                  if k not in _SCHEDULING_ONLY and not (k in _LATER_DEFAULTS and v == _LATER_DEFAULTS[k])}
         text = json.dumps({"config": config, "tasks": self.tasks}, sort_keys=True)
         self.sha256 = hashlib.sha256(text.encode()).hexdigest()
 
@@ -151,6 +159,8 @@ def _rigid_tasks(cfg: GenerateConfig) -> list[dict[str, Any]]:
     n_scales = int(getattr(objects, "N_SCALES", 4))
     recipes = objects.sample_recipes(_rng(cfg.seed, "rigid", 0), math.ceil(instances / n_scales))
     scale_rng = _rng(cfg.seed, "rigid", 1)
+    groups = ({"group_sets": cfg.sets_per_query, "force_closure_fraction": cfg.force_closure}
+              if cfg.sets_per_query > 1 or cfg.force_closure > 0 else None)
     tasks = []
     for j, recipe in enumerate(recipes):
         for s, scale in enumerate(objects.sample_scales(scale_rng, n_scales)):
@@ -158,9 +168,12 @@ def _rigid_tasks(cfg: GenerateConfig) -> list[dict[str, Any]]:
             if k >= instances:
                 break
             count = min(per, cfg.rigid - k * per)
-            tasks.append({"kind": "rigid", "recipe": recipe, "scale": float(scale),
-                          "hand": cfg.hands[k % len(cfg.hands)], "seed": _task_seed(cfg.seed, "rigid", k),
-                          "count": int(count)})
+            task = {"kind": "rigid", "recipe": recipe, "scale": float(scale),
+                    "hand": cfg.hands[k % len(cfg.hands)], "seed": _task_seed(cfg.seed, "rigid", k),
+                    "count": int(count)}
+            if groups is not None:
+                task["config"] = dict(groups)
+            tasks.append(task)
     return tasks
 
 
@@ -504,6 +517,12 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--shard-size", type=int, default=1000, help="examples per shard (default %(default)s)")
     p.add_argument("--examples-per-object", type=int, default=8,
                    help="rigid examples per (object, scale, hand) instance (default %(default)s)")
+    p.add_argument("--sets-per-query", type=int, default=1,
+                   help="rigid: distinct contact sets sought per query (object, hand, wrench); > 1 stores query "
+                        "groups, every set a record of its group (default %(default)s: one set per query)")
+    p.add_argument("--force-closure", type=float, default=0.0,
+                   help="rigid: share of queries whose wrench is drawn for a force-closure set of the hand's "
+                        "largest contact count (hands with >= 3 contacts; default %(default)s)")
     p.add_argument("--cloth-per-object", type=int, default=20, help="examples per cloth (default %(default)s)")
     p.add_argument("--plasticine-per-object", type=int, default=100,
                    help="examples per plasticine object (default %(default)s, as in the seed paper)")
@@ -520,6 +539,7 @@ def config_from_args(args: argparse.Namespace) -> GenerateConfig:
     cfg = GenerateConfig(rigid=args.rigid, cloth=args.cloth, plasticine=args.plasticine, rope=args.rope,
                          hands=hands, seed=args.seed, shard_size=args.shard_size,
                          examples_per_object=args.examples_per_object, cloth_per_object=args.cloth_per_object,
+                         sets_per_query=args.sets_per_query, force_closure=args.force_closure,
                          plasticine_per_object=args.plasticine_per_object, rope_per_object=args.rope_per_object)
     if cfg.rigid:
         try:

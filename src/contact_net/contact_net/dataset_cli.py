@@ -21,7 +21,12 @@ import numpy as np
 from contact_net.core.synthesis import dataset_format, generators
 
 # Numeric meta fields that are identifiers or bookkeeping, not parameters worth a range in the card.
-_NOT_PARAMETERS = {"seed", "cloud_seed", "task_seed", "attempt", "sim_steps"}
+_NOT_PARAMETERS = {"seed", "cloud_seed", "task_seed", "attempt", "sim_steps", "group", "group_set", "group_size"}
+
+
+def _is_group_counter(key: str) -> bool:
+    """The rigid generator's query-group counters (groups made, their sizes, why pool sets were not used)."""
+    return key.startswith("group") or key == "force_closure_groups"
 
 
 def _numeric_leaves(d: dict[str, Any], prefix: str = "") -> dict[str, float]:
@@ -66,15 +71,18 @@ def card_data(directory: Path) -> dict[str, Any]:
     for kind, k in kinds.items():
         s = stats.get(kind, {})
         attempted = int(s.get("attempted", 0))
-        rejections = {key: int(v) for key, v in sorted(s.items()) if key not in ("attempted", "kept")}
+        rejections = {key: int(v) for key, v in sorted(s.items())
+                      if key not in ("attempted", "kept") and not _is_group_counter(key)}
+        groups = {key: int(v) for key, v in sorted(s.items()) if _is_group_counter(key)}
+        made = int(s.get("groups", s.get("kept", 0)))  # a query group is one kept attempt
         validation = validation_agreement(s) if kind in ("rigid", "articulated") else None
         out_kinds[kind] = {
             "examples": k["examples"], "shards": k["shards"], "objects": len(k["objects"]),
             "bytes": k["bytes"], "bytes_per_example": round(k["bytes"] / max(1, k["examples"]), 1),
             "hands": dict(k["hands"]), "actions": dict(k["actions"]),
             "attempted": attempted, "kept": int(s.get("kept", 0)),
-            "rejections": rejections,
-            "rejection_rate": round(1.0 - int(s.get("kept", 0)) / attempted, 4) if attempted else None,
+            "rejections": rejections, "query_groups": groups,
+            "rejection_rate": round(1.0 - made / attempted, 4) if attempted else None,
             "validation": validation,
             "ranges": {name: [round(lo, 6), round(hi, 6)] for name, (lo, hi) in sorted(k["ranges"].items())},
         }
@@ -125,6 +133,17 @@ def card_markdown(data: dict[str, Any], images: list[str]) -> str:
         lines.append(f"| {kind} | {k['examples']} | {k['objects']} | {k['shards']} | {k['bytes'] / 1e6:.2f} | "
                      f"{k['bytes_per_example']:.0f} | {k['attempted']} | {rate} | {rej} | "
                      f"{_validation_line(k['validation'])} | {hands} | {actions} |")
+    for kind, k in data["kinds"].items():
+        if k.get("query_groups"):
+            g = k["query_groups"]
+            sizes = ", ".join(f"{n} of {key.removeprefix('groups_of_')}" for key, n in g.items()
+                              if key.startswith("groups_of_"))
+            pool = ", ".join(f"{key.removeprefix('group_')} {n}" for key, n in g.items()
+                             if key.startswith("group_") and key != "group_attempted")
+            lines += ["", f"**{kind} query groups** (several contact sets per query): {g.get('groups', 0)} groups, "
+                      f"{k['kept'] / max(1, g.get('groups', 0)):.2f} sets per group (groups of n sets: {sizes}); "
+                      f"{g.get('force_closure_groups', 0)} from force-closure sets; "
+                      f"{g.get('group_attempted', 0)} pool sets sampled ({pool or 'all used'})."]
     lines += ["", "## Parameter ranges", ""]
     for kind, k in data["kinds"].items():
         if not k["ranges"]:

@@ -11,7 +11,8 @@ CLI is one line of wiring. What it writes under ``--out``:
 
 - ``config.yaml``: the experiment config (network + training);
 - ``last.safetensors``: the resumable checkpoint (weights, Adam, step, data position), rewritten every
-  ``save_every`` steps, on Ctrl-C and at the end;
+  ``save_every`` steps, at the end and when SIGINT (Ctrl-C) or SIGTERM stops the run (after the step in
+  progress; the command then exits 130 or 143);
 - ``model.safetensors``: the inference checkpoint of the same step (weights + config + metrics);
 - ``metrics.jsonl``: one JSON line per log interval (``split: train``) and per evaluation (``split: val``);
 - ``loss.png``: the loss curves.
@@ -108,7 +109,8 @@ def main(argv: list[str] | None = None) -> int:
                "total_train_time_s": round(result.total_train_time_s, 1), "interrupted": result.interrupted,
                "train": result.last_metrics, "val": result.val_metrics, "model_card": str(card)}
     print(json.dumps(summary, sort_keys=True, default=lambda x: None if isinstance(x, float) and math.isnan(x) else x))
-    return 130 if result.interrupted else 0
+    # Stopped by a signal: the shell's convention, 128 + the signal number (SIGINT 130, SIGTERM 143).
+    return 128 + int(result.signal) if result.signal is not None else 0
 
 
 if __name__ == "__main__":

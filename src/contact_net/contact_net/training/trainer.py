@@ -21,6 +21,8 @@ from contact_net.training.data import BatchStream, HandCache, HandCloudFn, defau
 from contact_net.training.metrics_log import append_log, truncate_log
 from contact_net.training.model_card import plot_losses
 
+STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM)
+
 
 @dataclass
 class TrainResult:
@@ -30,6 +32,7 @@ class TrainResult:
     val_metrics: dict[str, float] = field(default_factory=dict)
     wall_time_s: float = 0.0  # this run
     interrupted: bool = False
+    signal: int | None = None  # the signal that stopped the run (SIGINT, SIGTERM), None when it ran to its end
     total_train_time_s: float = 0.0  # every run of this training (resumes included)
 
 
@@ -193,14 +196,14 @@ def train(train_data: Iterable[Example], net: NetConfig, cfg: TrainConfig, out_d
     save_config(ExperimentConfig(net, cfg), out / "config.yaml")
 
     end = cfg.steps if stop_after is None else min(cfg.steps, trainer.step + stop_after)
-    interrupted = False
-    previous = signal.getsignal(signal.SIGINT)
+    # SIGINT (Ctrl-C) and SIGTERM (a scheduler's stop) end the run after the current step: the state is saved
+    # below as on a normal end, so ``--resume last.safetensors`` continues where it stopped.
+    received: list[int] = []
 
-    def on_sigint(_sig, _frame):
-        nonlocal interrupted
-        interrupted = True
+    def on_signal(signum, _frame):
+        received.append(signum)
 
-    signal.signal(signal.SIGINT, on_sigint)
+    previous = {sig: signal.signal(sig, on_signal) for sig in STOP_SIGNALS}
     bar = _progress(progress, trainer.step, cfg.steps)
     window: dict[str, list[float]] = {}
     last: dict[str, float] = {}
@@ -208,7 +211,7 @@ def train(train_data: Iterable[Example], net: NetConfig, cfg: TrainConfig, out_d
     t0 = time.perf_counter()
     run_started = trainer.step
     try:
-        while trainer.step < end and not interrupted:
+        while trainer.step < end and not received:
             metrics = trainer.train_step(stream.next_batch())
             for k, v in metrics.items():
                 window.setdefault(k, []).append(v)
@@ -228,13 +231,15 @@ def train(train_data: Iterable[Example], net: NetConfig, cfg: TrainConfig, out_d
                 bar.set_postfix(loss=f"{metrics['loss']:.4f}", heat=f"{metrics['heat_mse']:.4f}",
                                 force=f"{metrics['force_mse']:.4f}")
     finally:
-        signal.signal(signal.SIGINT, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
         if bar is not None:
             bar.close()
     if trainer.step > run_started or resume is None:
         trainer.save(out, stream, {"train": last, "val": val})
         plot_losses(log_path, out / "loss.png")
-    return TrainResult(trainer.step, out, last, val, time.perf_counter() - t0, interrupted, trainer.elapsed_s())
+    return TrainResult(trainer.step, out, last, val, time.perf_counter() - t0, bool(received),
+                       received[0] if received else None, trainer.elapsed_s())
 
 
 def _progress(enabled: bool, start: int, total: int):

@@ -22,7 +22,8 @@ interpolates the three nearest neighbours with weights ``1 / d²``.
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+import contextlib
+from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -34,6 +35,22 @@ from contact_geometry.sampling import farthest_point_indices
 # ---------------------------------------------------------------------------------------------------------------
 # geometry
 # ---------------------------------------------------------------------------------------------------------------
+
+
+_COMPILED_CPU = True  # the compiled (numba) FPS and three-NN on the CPU; off: the plain torch paths everywhere
+
+
+@contextlib.contextmanager
+def plain_torch_geometry() -> Iterator[None]:
+    """Within this block farthest-point sampling and the three nearest neighbours run in plain torch on the CPU
+    too (:func:`_fps_torch`, :func:`square_distance` + ``topk``), as on other devices: the straightforward
+    reference that ``bench/contact_net.py`` times the compiled paths against. Not thread-safe (a module flag)."""
+    global _COMPILED_CPU
+    before, _COMPILED_CPU = _COMPILED_CPU, False
+    try:
+        yield
+    finally:
+        _COMPILED_CPU = before
 
 
 def square_distance(a: Tensor, b: Tensor) -> Tensor:
@@ -52,7 +69,7 @@ def farthest_point_sample(xyz: Tensor, npoint: int) -> Tensor:
     n = xyz.shape[1]
     if npoint > n:
         raise ValueError(f"farthest_point_sample: {npoint} samples from {n} points")
-    if xyz.device.type == "cpu":
+    if xyz.device.type == "cpu" and _COMPILED_CPU:
         pts = np.ascontiguousarray(xyz.detach().float().numpy())
         return torch.from_numpy(farthest_point_indices(pts, npoint))
     return _fps_torch(xyz, npoint)
@@ -103,7 +120,8 @@ def three_nn_interpolate(xyz: Tensor, known_xyz: Tensor, known: Tensor) -> Tenso
     if m == 1:
         return known.expand(-1, xyz.shape[1], -1)
     k = min(3, m)
-    if xyz.device.type == "cpu" and k == 3:  # the geometry carries no gradient: compiled, on plain arrays
+    # the geometry carries no gradient: compiled, on plain arrays
+    if xyz.device.type == "cpu" and k == 3 and _COMPILED_CPU:
         from contact_net.core.network.kernels import three_nearest
 
         idx_np, d2_np = three_nearest(np.ascontiguousarray(xyz.detach().float().numpy()),

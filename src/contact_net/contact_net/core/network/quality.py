@@ -16,7 +16,12 @@ metres). A point is *in the contact region* when it lies within ``radius`` of a 
   contacts (1 = every direction right; 0 for a zero prediction);
 - :func:`distinct_sets`: how many different contact sets K proposals hold (two sets are the same when every
   contact of each lies within ``radius`` of a contact of the other), from 1 (all identical) to K;
-- :func:`heat_correlation`: the mean pairwise Pearson correlation of K heatmaps (1 = the latent is ignored).
+- :func:`heat_correlation`: the mean pairwise Pearson correlation of K heatmaps (1 = the latent is ignored);
+- :func:`mode_coverage`: for a query with several ground-truth contact sets (modes; the rigid synthesis' query
+  groups), the share of them that at least one of K proposals hits: ``match="same"`` (the proposal is the same
+  set, :func:`same_set`) or ``match="cover"`` (every contact of the mode lies within ``radius`` of one of the
+  proposal's, which may hold more). One proposal hits one mode only where the modes differ, so K proposals that
+  are all alike cover about 1 / (number of modes), distinct ones up to 1.
 """
 
 from __future__ import annotations
@@ -144,5 +149,28 @@ def heat_correlation(heats: np.ndarray) -> float:
     return float(corr[iu].mean())
 
 
-__all__ = ["average_precision", "contact_region", "distinct_sets", "force_cosine", "heat_correlation",
-           "nms_peaks", "same_set", "top_hits"]
+def covers(mode: np.ndarray, proposal: np.ndarray, radius: float) -> bool:
+    """Whether every contact of ``mode (k, 3)`` lies within ``radius`` of a contact of ``proposal (m, 3)``."""
+    a = np.asarray(mode, dtype=np.float64).reshape(-1, 3)
+    b = np.asarray(proposal, dtype=np.float64).reshape(-1, 3)
+    if len(a) == 0:
+        return True
+    if len(b) == 0:
+        return False
+    return bool(np.linalg.norm(a[:, None] - b[None], axis=-1).min(1).max() <= radius)
+
+
+def mode_coverage(modes: Sequence[np.ndarray], proposals: Sequence[np.ndarray], radius: float,
+                  match: str = "same") -> float:
+    """Share of the ground-truth contact sets ``modes`` (each ``(k, 3)``) hit by at least one of ``proposals``
+    (module docstring; ``match`` ``"same"`` or ``"cover"``); NaN without modes."""
+    if match not in ("same", "cover"):
+        raise ValueError(f"mode_coverage: match must be 'same' or 'cover', got {match!r}")
+    if len(modes) == 0:
+        return float("nan")
+    hit = same_set if match == "same" else covers
+    return float(np.mean([any(hit(m, p, radius) for p in proposals) for m in modes]))
+
+
+__all__ = ["average_precision", "contact_region", "covers", "distinct_sets", "force_cosine", "heat_correlation",
+           "mode_coverage", "nms_peaks", "same_set", "top_hits"]

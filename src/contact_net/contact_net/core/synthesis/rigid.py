@@ -24,6 +24,36 @@ For one object (a recipe at a scale) and one hand, :func:`generate` repeats:
    their neighbours (decided here, built in :func:`derive`);
 7. **validation** in pybullet (:mod:`contact_net.core.synthesis.validate`); disagreeing examples are dropped.
 
+**Query groups** (``RigidConfig.group_sets > 1`` or ``force_closure_fraction > 0``; the default is one set per
+record, as above): one *query* is an object, a hand, a friction coefficient and a wrench (hence a motion), and
+several distinct contact sets of that hand may realise it (other palm poses, other finger subsets). A group starts
+from an *anchor* set sampled as in steps 1-3; its wrench is
+
+- *random* (the default): the anchor's friction-cone forces of step 4, summed as in step 5;
+- *force closure* (a share ``force_closure_fraction`` of the queries, drawn per query and kept until one is made
+  or ``closure_tries`` attempts failed; for hands that can touch with 3 or more
+  fingers; the reference's ``force_closure`` subset): the anchor uses the hand's largest contact count (4 for
+  the LEAP hand) and must be force closure (:func:`is_force_closure`); the wrench is a uniformly random direction
+  of ``[F, τ / L]`` (L = the object's scale), its forces solved by the friction-cone program
+  (:class:`~contact_geometry.wrench.FrictionConeProgram`) and scaled to a largest normal force of
+  U(``normal_force_range_n``) N. Such wrenches need coordinated contacts, where a random one is often realised by
+  any single push.
+
+A *pool* of up to ``group_attempts`` further contact sets is sampled (steps 1-3; those the same as the anchor
+dropped), and the query's wrench is, of ``group_wrench_candidates`` drawn as above for the anchor, the one that the
+most pool sets can realise (non-negative least squares over their friction pyramids, a 30 µs screen; ties to the
+first drawn): queries are thus biased towards wrenches that several hand configurations can produce, which are the
+ones where there is something to choose between. A pool set then joins the group when it differs from every set
+already in it (:func:`contact_net.core.network.quality.same_set` at ``group_distinct`` × the cloud's half-size, the
+radius of the quality metrics), the friction-cone program realises the query's wrench with it to a relative residual
+of at most ``group_residual``, each of its contacts pushes at least ``min_force_share`` of its largest normal force
+(no idle finger), and pybullet agrees with the query's motion (step 7). Every set is one record: the same
+``wrench``, ``mu`` and ``max_displacement_m``, its own palm pose, joints, contacts and forces; the region mask is
+all ones (a mask built from one set's regions would make the sets' queries differ). The meta adds ``group`` (index
+of the query in its task), ``group_set`` (0 = the anchor), ``group_size`` and ``query`` (``"random"`` or
+``"force_closure"``); records without these keys are one-set records, and derive the same way. A derived example's
+``source`` ends in ``#<attempt>`` (the query) and, in a group, ``.<group_set>``.
+
 Penetration checks: the hand's links are represented by surface points (~8 mm apart, on the visual
 meshes), tested against the object's exact signed distance (Open3D ray-casting scene, ~5 µs per point) after a
 bounding-box cull. Points near a contact tip (within ``tip_radius + pad_margin_m``) may be up to
@@ -48,13 +78,22 @@ from typing import Any
 
 import numpy as np
 from scipy import sparse
+from scipy.optimize import nnls
 from scipy.spatial.transform import Rotation
 
 from contact_description.hands import load_hand, require_trainable, solve_finger_ik
 from contact_geometry.config import from_dict
 from contact_geometry.mass import hull_inertia
+from contact_geometry.wrench import (
+    FrictionConeProgram,
+    pyramid_generators,
+    pyramid_residual,
+    stacked_generators,
+    unit_wrench,
+)
 from contact_net.core import surface
 from contact_net.core.example import MASS, MAX_CONTACTS, N_POINTS, Example, physics_vector, rigid_motion
+from contact_net.core.network.quality import same_set
 from contact_net.core.record import GenResult, Record
 from contact_net.core.synthesis.objects import ObjectRejected, assert_not_reserved, build_mesh, recipe_key
 from contact_net.core.synthesis.validate import RigidValidator
@@ -83,6 +122,19 @@ class RigidConfig:
     give_up_after: int = 200  # attempts without a single kept example: the object does not suit the hand
     validate: bool = True
     validation_threshold: float = 0.95
+    # query groups (module docstring): more than one contact set per query, a share of force-closure queries
+    group_sets: int = 1  # contact sets sought per query (1: one set per record, no groups)
+    group_attempts: int = 24  # further contact sets sampled per query to find the alternatives
+    group_wrench_candidates: int = 8  # wrenches drawn per query; the one the most other sets realise is kept
+    group_residual: float = 0.02  # |G f - w| / |w| an alternative set may leave (friction-cone program)
+    group_distinct: float = 0.1  # × the cloud's half-size: sets this close (quality.same_set) are one set
+    min_force_share: float = 0.05  # every contact of a re-solved set pushes ≥ this × the largest normal force
+    force_closure_fraction: float = 0.0  # share of queries from force-closure sets (hands with ≥ 3 contacts)
+    closure_tries: int = 30  # attempts at a force-closure query before that query is drawn again
+
+    @property
+    def grouped(self) -> bool:
+        return self.group_sets > 1 or self.force_closure_fraction > 0.0
 
     @classmethod
     def from_dict(cls, values: dict[str, Any] | None) -> RigidConfig:
@@ -302,7 +354,23 @@ def contact_wrench(points: np.ndarray, forces: np.ndarray) -> np.ndarray:
     return np.concatenate([f.sum(axis=0), np.cross(p, f).sum(axis=0)])
 
 
-def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConfig, validator) -> dict[str, Any]:
+@dataclass
+class _ContactSet:
+    """A sampled hand configuration: palm pose (R, t; root frame in the object frame) and the touching fingers."""
+
+    rot: np.ndarray
+    t: np.ndarray
+    contacts: list[_FingerContact]
+
+    @property
+    def indices(self) -> np.ndarray:
+        return np.array([c.index for c in self.contacts], dtype=np.int64)
+
+
+def _sample_contacts(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConfig,
+                     contact_count: int | None = None) -> _ContactSet:
+    """Steps 1-3 of the module docstring: a palm pose, per-finger IK and a choice of touching fingers
+    (``contact_count`` of them, or a random allowed count); raises :class:`_Rejected`."""
     if hand.spec.palm_sampler == "antipodal":
         rot, t, preferred = _palm_pose_antipodal(obj, hand, rng, cfg)
     else:
@@ -327,7 +395,9 @@ def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConf
     counts = [k for k in hand.spec.contact_counts if len(must) <= k <= len(solutions)]
     if not counts:
         raise _Rejected("too_few_contacts")
-    k = int(rng.choice(counts))
+    k = int(rng.choice(counts)) if contact_count is None else contact_count
+    if k not in counts:
+        raise _Rejected("too_few_contacts")
     chosen = set(must) | set(rng.permutation(others)[: k - len(must)].tolist())
     contacts = [solutions[f] for f in hand.fingers if f in chosen]
     min_sep = max(1.8 * hand.spec.tip_radius_m, 0.01)
@@ -336,15 +406,28 @@ def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConf
     if len({c.index for c in contacts}) < len(contacts) or np.min(gaps) < min_sep:
         raise _Rejected("tips_too_close")
 
-    idx = np.array([c.index for c in contacts], dtype=np.int64)
-    mu = round(float(rng.uniform(*cfg.mu_range)), 6)
-    forces = _friction_cone_forces(obj.normals[idx].astype(np.float64), mu, rng, cfg).astype(np.float32)
-    points = obj.points[idx]
+    return _ContactSet(rot, t, contacts)
+
+
+def _checked_wrench(points: np.ndarray, forces: np.ndarray, obj: ObjectModel, cfg: RigidConfig
+                    ) -> tuple[np.ndarray, np.ndarray]:
+    """The contacts' summed wrench (float32 as stored, float64 for the motion); ``degenerate_wrench`` when it is
+    below ``min_wrench_fraction`` of the forces' total (they mostly cancel)."""
     wrench = contact_wrench(points, forces).astype(np.float32)
     w = wrench.astype(np.float64)
     if np.linalg.norm(w[:3]) + np.linalg.norm(w[3:]) / obj.scale < cfg.min_wrench_fraction * float(
             np.linalg.norm(forces, axis=1).sum()):
         raise _Rejected("degenerate_wrench")
+    return wrench, w
+
+
+def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConfig, validator) -> dict[str, Any]:
+    sampled = _sample_contacts(obj, hand, rng, cfg)
+    idx = sampled.indices
+    mu = round(float(rng.uniform(*cfg.mu_range)), 6)
+    forces = _friction_cone_forces(obj.normals[idx].astype(np.float64), mu, rng, cfg).astype(np.float32)
+    points = obj.points[idx]
+    wrench, w = _checked_wrench(points, forces, obj, cfg)
     max_disp = round(float(rng.uniform(*cfg.max_displacement_range)) * obj.scale, 6)
     mask_all = bool(rng.random() < cfg.region_mask_all_probability)
     agreement = float("nan")
@@ -354,6 +437,14 @@ def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConf
         if not ok:
             raise _Rejected("validation_failed")
 
+    return _record_parts(hand, sampled, mu, max_disp, mask_all, points, forces, wrench, agreement)
+
+
+def _record_parts(hand, sampled: _ContactSet, mu: float, max_disp: float, mask_all: bool, points: np.ndarray,
+                  forces: np.ndarray, wrench: np.ndarray, agreement: float) -> dict[str, Any]:
+    """The meta and arrays of one record of a sampled contact set with its forces (N) and wrench."""
+    rot, t, contacts = sampled.rot, sampled.t, sampled.contacts
+    idx = sampled.indices
     joints = dict(hand.open_pose)
     for c in contacts:
         for name, value in zip(hand.fingers[c.finger].joints, c.q):
@@ -367,9 +458,151 @@ def _sample_one(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConf
         "ik_error_m": round(max(c.error_m for c in contacts), 6),
         "agreement": round(agreement, 6) if np.isfinite(agreement) else None,
     }
-    arrays = {"contact_indices": idx.astype(np.int16), "contact_points": points.astype(np.float32),
-              "forces": forces, "wrench": wrench}
+    arrays = {"contact_indices": idx.astype(np.int16), "contact_points": np.asarray(points, np.float32),
+              "forces": np.asarray(forces, np.float32), "wrench": np.asarray(wrench, np.float32)}
     return {"meta": meta, "arrays": arrays}
+
+
+# ------------------------------------------------------------------------------------------ query groups
+
+
+def half_size(points: np.ndarray) -> float:
+    """The largest coordinate magnitude of the cloud about its centroid (m): the unit of the network's normalised
+    object frame, in which :attr:`RigidConfig.group_distinct` and the quality metrics' radius are given."""
+    p = np.asarray(points, dtype=np.float64)
+    return max(float(np.abs(p - p.mean(axis=0)).max()), 1e-9)
+
+
+def is_force_closure(points: np.ndarray, outward_normals: np.ndarray, mu: float, length_scale: float) -> bool:
+    """Whether contacts at ``points (k, 3)`` (m, about the centre of mass) with friction ``mu`` can resist any
+    wrench: the non-negative combinations of their friction pyramids' edge wrenches (``[F, τ / L]``) reach all
+    twelve directions ±e_i, hence all of R^6 (the pyramid is inscribed in the Coulomb cone, so this is
+    conservative)."""
+    gens = stacked_generators(pyramid_generators(np.asarray(points, np.float64),
+                                                 -np.asarray(outward_normals, np.float64), mu, length_scale))
+    return all(nnls(gens, sign * np.eye(6)[i])[1] <= 1e-6 for i in range(6) for sign in (1.0, -1.0))
+
+
+class _GroupSampler:
+    """One query (wrench, motion, friction) of an object and hand and the distinct contact sets that each realise
+    it (module docstring, *query groups*)."""
+
+    def __init__(self, obj: ObjectModel, hand, cfg: RigidConfig, validator) -> None:
+        self.obj, self.hand, self.cfg, self.validator = obj, hand, cfg, validator
+        self.program = FrictionConeProgram()
+        self.radius = cfg.group_distinct * half_size(obj.points)
+        self.closure_count = max(hand.spec.contact_counts)
+
+    def _solve(self, points: np.ndarray, normals: np.ndarray, wrench: np.ndarray, mu: float) -> np.ndarray | None:
+        """Forces (k, 3) N in the friction pyramids realising ``wrench`` within ``group_residual`` with every
+        contact pushing at least ``min_force_share`` of the largest normal force, or None."""
+        scale = self.obj.scale
+        if pyramid_residual(points, -normals, wrench, mu, scale) > self.cfg.group_residual:  # fast screen
+            return None
+        solution = self.program.solve(points, -normals, wrench, mu, scale)
+        if solution.residual > self.cfg.group_residual:
+            return None
+        forces = solution.forces * unit_wrench(wrench, scale)[1]
+        normal = -np.sum(forces * normals, axis=1)
+        if normal.min() < self.cfg.min_force_share * normal.max():
+            return None
+        return forces
+
+    def _validate(self, points: np.ndarray, forces: np.ndarray, motion: np.ndarray | None) -> float:
+        if self.validator is None:
+            return float("nan")
+        ok, agreement = self.validator.check(points, forces, motion, self.cfg.validation_threshold)
+        if not ok:
+            raise _Rejected("validation_failed")
+        return agreement
+
+    def _anchor_forces(self, rng: np.random.Generator, points: np.ndarray, normals: np.ndarray, mu: float,
+                       force_closure: bool) -> np.ndarray | None:
+        """One candidate of the anchor's forces (k, 3) N (module docstring), or None (force closure unsolved)."""
+        if not force_closure:
+            return _friction_cone_forces(normals, mu, rng, self.cfg)
+        direction = rng.normal(size=6)
+        direction /= np.linalg.norm(direction)
+        direction[3:] *= self.obj.scale
+        forces = self._solve(points, normals, direction, mu)
+        if forces is None:
+            return None
+        return forces * (rng.uniform(*self.cfg.normal_force_range_n) / float((-np.sum(forces * normals, axis=1)).max()))
+
+    def sample(self, rng: np.random.Generator, force_closure: bool, stats: dict[str, int]) -> list[dict[str, Any]]:
+        """The records' meta/arrays of one query (module docstring, *query groups*): the anchor set first, then the
+        alternatives; raises :class:`_Rejected` when the anchor fails."""
+        obj, hand, cfg = self.obj, self.hand, self.cfg
+
+        def count(key: str) -> None:
+            stats[key] = stats.get(key, 0) + 1
+
+        anchor = _sample_contacts(obj, hand, rng, cfg, self.closure_count if force_closure else None)
+        idx = anchor.indices
+        points, normals = obj.points[idx].astype(np.float64), obj.normals[idx].astype(np.float64)
+        mu = round(float(rng.uniform(*cfg.mu_range)), 6)
+        if force_closure and not is_force_closure(points, normals, mu, obj.scale):
+            raise _Rejected("not_force_closure")
+        # the pool of other contact sets of this hand on this object, distinct from the anchor
+        pool: list[tuple[_ContactSet, np.ndarray, np.ndarray]] = []
+        for _ in range(cfg.group_attempts if cfg.group_sets > 1 else 0):
+            count("group_attempted")
+            try:
+                other = _sample_contacts(obj, hand, rng, cfg)
+            except _Rejected as rejected:
+                count(f"group_{rejected.reason}")
+                continue
+            oidx = other.indices
+            opoints = obj.points[oidx].astype(np.float64)
+            if same_set(opoints, points, self.radius):
+                count("group_same_set")
+                continue
+            pool.append((other, opoints, obj.normals[oidx].astype(np.float64)))
+        # the query's wrench: of ``group_wrench_candidates`` drawn for the anchor, the one the most pool sets can
+        # realise (the friction pyramids' NNLS screen; ties go to the first drawn)
+        best: tuple[int, np.ndarray] | None = None
+        for _ in range(max(1, cfg.group_wrench_candidates if pool else 1)):
+            candidate = self._anchor_forces(rng, points, normals, mu, force_closure)
+            if candidate is None:
+                continue
+            w = contact_wrench(points, candidate)
+            n_ok = sum(pyramid_residual(p, -n, w, mu, obj.scale) <= cfg.group_residual for _, p, n in pool)
+            if best is None or n_ok > best[0]:
+                best = (n_ok, candidate)
+        if best is None:
+            raise _Rejected("closure_unsolved")
+        forces = best[1].astype(np.float32)
+        wrench, w = _checked_wrench(points, forces, obj, cfg)
+        max_disp = round(float(rng.uniform(*cfg.max_displacement_range)) * obj.scale, 6)
+        motion = rigid_motion(obj.points64, w, obj.inertia, max_disp) if self.validator is not None else None
+        agreement = self._validate(obj.points[idx], forces, motion)
+        # every set of the group answers the same query, so the region mask is all ones (module docstring)
+        found = [_record_parts(hand, anchor, mu, max_disp, True, obj.points[idx], forces, wrench, agreement)]
+        kept_points = [points]
+        for other, opoints, onormals in pool:
+            if len(found) >= cfg.group_sets:
+                break
+            if any(same_set(opoints, p, self.radius) for p in kept_points[1:]):
+                count("group_same_set")
+                continue
+            oforces = self._solve(opoints, onormals, w, mu)
+            if oforces is None:
+                count("group_cannot_realise")
+                continue
+            oforces = oforces.astype(np.float32)
+            oidx = other.indices
+            try:
+                oagreement = self._validate(obj.points[oidx], oforces, motion)
+            except _Rejected:
+                count("group_validation_failed")
+                continue
+            found.append(_record_parts(hand, other, mu, max_disp, True, obj.points[oidx], oforces, wrench,
+                                       oagreement))
+            kept_points.append(opoints)
+        for j, part in enumerate(found):
+            part["meta"].update(query="force_closure" if force_closure else "random", group_set=j,
+                                group_size=len(found))
+        return found
 
 
 # ------------------------------------------------------------------------------------------- public API
@@ -417,25 +650,72 @@ def generate(task: dict[str, Any]) -> GenResult:
     validator = RigidValidator(obj.points64, obj.inertia) if cfg.validate else None
     try:
         with threadpool_limits(1):
-            attempt = 0
-            while len(result.records) < count and attempt < cfg.max_attempts_per_record * count:
-                if attempt >= cfg.give_up_after and not result.records:
-                    result.count("gave_up")
-                    break
-                attempt += 1
-                result.count("attempted")
-                try:
-                    sample = _sample_one(obj, hand, rng, cfg, validator)
-                except _Rejected as rejected:
-                    result.count(rejected.reason)
-                    continue
-                meta = {**base_meta, "attempt": attempt, **sample["meta"]}
-                result.records.append(Record("rigid", meta, sample["arrays"]))
-                result.count("kept")
+            if cfg.grouped:
+                _generate_groups(obj, hand, rng, cfg, validator, base_meta, count, result)
+            else:
+                _generate_single(obj, hand, rng, cfg, validator, base_meta, count, result)
     finally:
         if validator is not None:
             validator.close()
     return result
+
+
+def _generate_single(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConfig, validator,
+                     base_meta: dict[str, Any], count: int, result: GenResult) -> None:
+    attempt = 0
+    while len(result.records) < count and attempt < cfg.max_attempts_per_record * count:
+        if attempt >= cfg.give_up_after and not result.records:
+            result.count("gave_up")
+            break
+        attempt += 1
+        result.count("attempted")
+        try:
+            sample = _sample_one(obj, hand, rng, cfg, validator)
+        except _Rejected as rejected:
+            result.count(rejected.reason)
+            continue
+        meta = {**base_meta, "attempt": attempt, **sample["meta"]}
+        result.records.append(Record("rigid", meta, sample["arrays"]))
+        result.count("kept")
+
+
+def _generate_groups(obj: ObjectModel, hand, rng: np.random.Generator, cfg: RigidConfig, validator,
+                     base_meta: dict[str, Any], count: int, result: GenResult) -> None:
+    """Query groups until ``count`` records; the last group is cut to fit (its ``group_size`` says so)."""
+    sampler = _GroupSampler(obj, hand, cfg, validator)
+    closure_ok = sampler.closure_count >= 3
+    attempt = group = 0
+    # A query's kind is drawn once and kept until a group of that kind is made (force-closure anchors fail more
+    # often; redrawing after each failure would make them rarer than asked), at most ``closure_tries`` attempts.
+    force_closure, tries = None, 0
+    while len(result.records) < count and attempt < cfg.max_attempts_per_record * count:
+        if attempt >= cfg.give_up_after and not result.records:
+            result.count("gave_up")
+            break
+        attempt += 1
+        result.count("attempted")
+        if force_closure is None or (force_closure and tries >= cfg.closure_tries):
+            if force_closure:
+                result.count("force_closure_gave_up")
+            force_closure, tries = closure_ok and bool(rng.random() < cfg.force_closure_fraction), 0
+        tries += 1
+        try:
+            parts = sampler.sample(rng, force_closure, result.stats)
+        except _Rejected as rejected:
+            result.count(rejected.reason)
+            continue
+        kind, force_closure = force_closure, None
+        parts = parts[: count - len(result.records)]
+        for part in parts:
+            part["meta"]["group_size"] = len(parts)
+            meta = {**base_meta, "attempt": attempt, "group": group, **part["meta"]}
+            result.records.append(Record("rigid", meta, part["arrays"]))
+        result.count("kept", len(parts))
+        result.count("groups")
+        result.count(f"groups_of_{len(parts)}")
+        if kind:
+            result.count("force_closure_groups")
+        group += 1
 
 
 def derive(record: Record) -> Example:
@@ -480,5 +760,5 @@ def derive(record: Record) -> Example:
         contact_forces=contact_forces, heatmap=surface.heatmap_from_kernels(kernels, N_POINTS),
         forcemap=surface.forcemap_from_kernels(kernels, forces, N_POINTS), wrench=wrench,
         source=f"{recipe['family']}:{recipe.get('seed')}@{float(meta['scale']):.4g}m/{meta['hand']}"
-               f"/seed{meta['seed']}#{meta.get('attempt')}",
+               f"/seed{meta['seed']}#{meta.get('attempt')}" + (f".{meta['group_set']}" if "group_set" in meta else ""),
     )
