@@ -41,6 +41,8 @@ def chunks(data: bytes) -> list[tuple[int, int, int]]:
         if opcode in (0x02, 0x0F):
             break
         if opcode == 0x06:
+            if pos + 9 + 28 > len(data):  # a chunk header still being written (the file is read while it grows)
+                break
             found.append((pos, length, struct.unpack_from("<I", data, pos + 9 + 24)[0]))
         pos += 9 + length
     return found

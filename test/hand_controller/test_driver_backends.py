@@ -291,6 +291,32 @@ def test_leap_command_writes_goal_positions_by_name(leap):
     assert bus.register(12, "goal_position") == 2048 + round(0.25 / (2 * math.pi / 4096))
 
 
+def test_leap_command_never_waits_for_a_read_in_flight(leap):
+    # The control loop commands at its rate while the bus thread polls: a command that waited for the poll's reply
+    # (a slow bus: up to the reply deadline) held the driver's control step, and a watchdog's hold with it. The
+    # command is queued and goes out as soon as the read ends, before the next poll.
+    from hand_controller.testing.dxl_emulator import INST_SYNC_READ, INST_SYNC_WRITE
+
+    bus, backend = leap
+    with bus._lock:  # the emulated motors cannot answer while the test holds their lock: the poll's read waits
+        bus.clear_log()
+
+        def reading() -> bool:
+            if backend.hand._lock.acquire(blocking=False):
+                backend.hand._lock.release()
+                return False
+            return True
+
+        wait_until(reading, what="the poll thread to wait for a reply")
+        polls = backend.polls
+        backend.command({"5": 0.5})
+        assert backend.polls == polls and reading(), "command() returned only after the read in flight ended"
+    target = 2048 + round(0.5 / (2 * math.pi / 4096))
+    wait_until(lambda: bus.register(5, "goal_position") == target, what="the queued write")
+    assert [p.instruction for p in bus.instructions()][:2] == [INST_SYNC_READ, INST_SYNC_WRITE]
+    assert backend.writes >= 1
+
+
 def test_leap_silent_bus_latches_until_recover_reconnects(leap):
     from hand_controller.drivers.dynamixel_hand import HandBusError
     from hand_controller.testing.dxl_emulator import INST_PING

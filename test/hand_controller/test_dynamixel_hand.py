@@ -587,3 +587,32 @@ def test_the_reply_deadline_follows_the_configured_latency_timer(config):
     assert slow.packet_timeout == pytest.approx(0.2 + 2 * LATENCY_TIMER_MS + 2.0)
     with pytest.raises(ValueError, match="latency_timer_ms"):
         dataclasses.replace(config, latency_timer_ms=0.0)
+
+
+def test_waiting_for_a_reply_sleeps_in_select_instead_of_spinning():
+    # dynamixel-sdk's receive loop calls readPort without sleeping until the reply is whole or its deadline
+    # passes; on a non-blocking port that spun a whole CPU (and the GIL, starving the driver's ROS executor)
+    # for as long as each reply took. The port waits on the line instead: a timed-out reply is a few reads.
+    import os
+
+    from hand_controller.drivers.dynamixel_hand import _PortHandler
+
+    master, slave = os.openpty()
+    port = _PortHandler(os.ttyname(slave), 20.0)
+    try:
+        assert port.openPort()
+        reads = []
+        read = port.readPort
+        port.readPort = lambda n: reads.append(n) or read(n)
+        port.setPacketTimeout(11)
+        _rx, result = sdk.PacketHandler(2.0).rxPacket(port, False)
+        assert result == sdk.COMM_RX_TIMEOUT
+        assert len(reads) <= 5, f"{len(reads)} reads while waiting 42 ms for a reply that never came"
+        os.write(master, status_packet(3, 0, b"\x01\x02"))  # bytes that arrive are read as before
+        port.setPacketTimeout(13)
+        rx, result = sdk.PacketHandler(2.0).rxPacket(port, False)
+        assert result == sdk.COMM_SUCCESS and bytes(rx[9:11]) == b"\x01\x02"
+    finally:
+        port.closePort()
+        os.close(master)
+        os.close(slave)

@@ -312,3 +312,29 @@ def test_wrong_config_keys_fail_with_clear_messages(tmp_path):
     assert isinstance(err.value, KeyError) and str(err.value).startswith("unknown scene")
     with pytest.raises(KeyError, match="no such scene file"):
         load_scene_config(tmp_path / "missing.yaml")
+
+
+def test_a_refused_world_leaves_no_physics_server_behind(monkeypatch):
+    # sim_node's ~/reset_scene builds the new world before it drops the old one; a refused scene, robot or a build
+    # that failed used to leave its pybullet server connected, its memory held (fuzzing: +494 MiB in 30 requests).
+    import sim_bridge.core.world as world_module
+    from sim_bridge.core.world import SimWorld, WorldSpec
+
+    def servers() -> int:
+        return sum(bool(p.isConnected(i)) for i in range(1024))
+
+    before = servers()
+    for spec, code in ((WorldSpec(scene="no_such_scene"), "SCENE_NOT_FOUND"),
+                       (WorldSpec(robot="no_such_robot"), "INVALID_INPUT")):
+        with pytest.raises(ContactError) as refused:
+            SimWorld(spec)
+        assert refused.value.code == error_code(code)
+    assert servers() == before
+
+    def broken_build(*_args, **_kwargs):
+        raise RuntimeError("a mesh that would not load")
+
+    monkeypatch.setattr(world_module, "build_scene", broken_build)
+    with pytest.raises(RuntimeError, match="would not load"):
+        SimWorld(WorldSpec(scene="tabletop"))
+    assert servers() == before

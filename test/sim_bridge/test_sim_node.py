@@ -3,6 +3,8 @@ the camera topics, the simulation-only services, and bad requests answered witho
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pytest
 
@@ -230,12 +232,27 @@ def test_estop_refuses_goals_until_enabled(flexiv_sim, ros):
 
 
 def test_reset_and_soft_body_nodes_on_the_rope_scene(flexiv_sim, ros):
+    from rosgraph_msgs.msg import Clock
+
     from contact_common.conversions import cloud_to_points
     from contact_interfaces import srv
 
+    def seconds(t):
+        return t.sec + t.nanosec * 1e-9
+
+    clock = ros.subscribe(Clock, "/clock")
+    deadline = time.monotonic() + 60
+    while seconds(clock.wait_for(len(clock) + 1, 30)[-1].clock) < 5.0 and time.monotonic() < deadline:
+        pass  # a clock that has run a while: restarting at 0 would silence /clock for as long
+    before = clock.wait_for(len(clock), 30)[-1].clock
     reset = ros.call(srv.ResetScene, "/sim/reset_scene", srv.ResetScene.Request(scene="rope", seed=3), timeout=120)
     assert reset.success, reset.message
     assert "rope" in reset.objects
+    # Simulated time goes on across a reset: the new world's clock restarted at 0, so /clock was silent until it
+    # had caught up with the old one, and every node on simulated time (the drivers' joint_states) stalled.
+    n = len(clock)
+    after = clock.wait_for(n + 3, 3.0)[-1].clock
+    assert seconds(after) > seconds(before)
     nodes = ros.call(srv.GetSoftBodyNodes, "/sim/get_soft_body_nodes", srv.GetSoftBodyNodes.Request(object="rope"))
     # The rope is a capsule chain (rigid bodies), not a pybullet soft body: the service says so.
     if not nodes.success:

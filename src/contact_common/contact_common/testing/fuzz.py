@@ -772,6 +772,7 @@ GRASP_TARGETS = {"leap_hand": ((0.03, 0.012, 0.0), (0.03, -0.012, 0.0), (-0.03, 
                  "parallel_gripper": ((0.03, 0.0, 0.0), (-0.03, 0.0, 0.0))}
 LIFT_WRENCH = (0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # hold against 1 N of gravity [N, N m]
 REFINE_CANDIDATES = 3       # wbr tries up to this many finger assignments (hand_controller.core.grasp.api)
+REFINE_SCENE_CANDIDATES = 6  # ... and this many with a scene cloud
 REFINE_S_PER_ITERATION = 0.02  # [s] per refinement iteration and candidate (measured ~2-7 ms on a 2-core machine)
 
 
@@ -797,7 +798,10 @@ def refine_requests(draw: Any) -> Any:
     contacts = _nearest(pts, GRASP_TARGETS[hand])
     frame = "object"
     valid_cloud = lambda rng: points_to_cloud(pts, frame, normals=normals)  # noqa: E731
-    valid = dict(frame=frame, cloud=valid_cloud(None), hand=hand, contacts=contacts, forces=None,
+    table = np.c_[np.stack(np.meshgrid(*[np.linspace(-0.2, 0.2, 30)] * 2), -1).reshape(-1, 2), np.full(900, -0.04)]
+    valid_scene = lambda rng: points_to_cloud(table, frame)  # noqa: E731 - a table 1 cm under the box
+    valid = dict(frame=frame, cloud=valid_cloud(None), scene=draw(st.sampled_from([None, "table"])), hand=hand,
+                 contacts=contacts, forces=None,
                  wrench=LIFT_WRENCH, friction=draw(st.sampled_from([0.0, 0.5, 1.0])),
                  method=draw(st.sampled_from(["", "wbr", "wbr", "no_wbr", "baseline"])),
                  max_iterations=draw(st.sampled_from([0, 20, 100])), seed=draw(st.integers(-1, 9)), proposal=None)
@@ -807,6 +811,7 @@ def refine_requests(draw: Any) -> Any:
     edges = {
         "frame": st.sampled_from(["", " ", "camera", "\x00"]),
         "cloud": bad_cloud(valid_cloud),
+        "scene": bad_cloud(valid_scene),
         "hand": st.sampled_from(["", "shadow_hand", "LEAP_HAND", "../leap_hand", "leap_hand\x00", "kg3_gripper"]),
         "contacts": st.sampled_from(["none", "one", "five", "nan", "inf", "off_surface", "duplicate", "huge"]),
         "forces": st.sampled_from(["wrong_count", "nan", "huge", "zeros", "valid"]),
@@ -822,6 +827,8 @@ def refine_requests(draw: Any) -> Any:
     req = RefineGrasp.Request()
     req.header.frame_id = v["frame"]
     req.object_cloud = v["cloud"]
+    if v["scene"] is not None:
+        req.scene_cloud = valid_scene(None) if isinstance(v["scene"], str) else v["scene"]
     req.hand = v["hand"]
     c = {"none": np.zeros((0, 3)), "one": contacts[:1], "five": _nearest(pts, np.tile(GRASP_TARGETS[
         "leap_hand"], (2, 1))[:5] + np.linspace(0, 0.01, 5)[:, None]), "nan": np.full((k, 3), NAN),
@@ -866,7 +873,8 @@ def refine_budget(req: Any) -> float:
     its = int(req.max_iterations) or 100
     if not 0 <= its <= 10_000:
         return 5.0
-    return 5.0 + (REFINE_CANDIDATES * REFINE_S_PER_ITERATION * its if req.method in ("", "wbr") else 0.0)
+    candidates = REFINE_SCENE_CANDIDATES if req.scene_cloud.width * req.scene_cloud.height else REFINE_CANDIDATES
+    return 5.0 + (candidates * REFINE_S_PER_ITERATION * its if req.method in ("", "wbr") else 0.0)
 
 
 def refine_contract(req: Any, res: Any) -> list[str]:
@@ -1206,9 +1214,7 @@ TARGETS: tuple[Target, ...] = (
     Target("remove_object", "sim", "service", SRV + "RemoveObject", "/sim/remove_object",
            sim_requests("remove_object"), sim_budget, no_contract, examples=50),
     Target("reset_scene", "sim", "service", SRV + "ResetScene", "/sim/reset_scene",
-           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=12,
-           known_issue="sim_node's private memory grows ~38 MiB per successful reset (SimWorld alone does not: "
-                       "in-process create/close is flat after the first); open"),
+           sim_requests("reset_scene"), lambda req: 30.0, reset_contract, examples=12),
     Target("follow_joint_trajectory_arm", "driver", "action", "control_msgs/action/FollowJointTrajectory",
            "/arm_controller/follow_joint_trajectory", trajectory_goals("arm_controller"), trajectory_budget,
            trajectory_contract, examples=100),

@@ -23,6 +23,7 @@ from __future__ import annotations
 import logging
 import math
 import os
+import select
 import struct
 import termios
 import threading
@@ -225,7 +226,14 @@ class HandConfig:
 
 class _PortHandler(dxl.PortHandler):
     """dynamixel-sdk's port with the reply deadline of :attr:`HandConfig.latency_timer_ms` instead of its
-    module constant (``LATENCY_TIMER = 16``); the formula is the SDK's."""
+    module constant (``LATENCY_TIMER = 16``); the formula is the SDK's.
+
+    Reads wait for the line: the SDK opens the port non-blocking (pyserial ``timeout=0``) and its receive loop
+    (``rxPacket``) calls :meth:`readPort` until a status packet is whole or the packet deadline passes, without
+    sleeping — a thread spinning on the CPU and the GIL for as long as a reply takes (up to the deadline).
+    Here a read that finds nothing waits in ``select`` for the next byte, at most until the deadline, so the
+    loop turns once per arrival of bytes and the driver's other threads (its ROS executor) keep running.
+    """
 
     def __init__(self, port_name: str, latency_timer_ms: float) -> None:
         super().__init__(port_name)
@@ -234,6 +242,16 @@ class _PortHandler(dxl.PortHandler):
     def setPacketTimeout(self, packet_length: int) -> None:
         self.packet_start_time = self.getCurrentTime()
         self.packet_timeout = self.tx_time_per_byte * packet_length + self.latency_timer_ms * 2.0 + 2.0
+
+    def readPort(self, length: int) -> bytes:
+        data = self.ser.read(length)
+        if data or length <= 0:
+            return data
+        wait_ms = self.packet_timeout - self.getTimeSinceStart()  # packet_timeout is 0 once it has fired
+        if wait_ms > 0:
+            select.select([self.ser.fileno()], [], [], wait_ms / 1000.0)
+            data = self.ser.read(length)
+        return data
 
 
 class HandState(NamedTuple):
@@ -263,6 +281,7 @@ class DynamixelHand:
         self._why_disconnected = "not connected yet"
         self._torque_wanted = config.torque_on_start
         self._clipping: set[str] = set()
+        self._clip_lock = threading.Lock()  # clipping warnings; never held across bus I/O
         self._rad_s_per_velocity_unit = config.velocity_unit_rpm * RPM_TO_RAD_S
         with self._lock:
             self._start()
@@ -300,10 +319,19 @@ class DynamixelHand:
         """
         with self._lock:
             self._require_connected("writing goal positions")
-            unknown = sorted(set(targets) - self._by_joint.keys())
-            if unknown:
-                raise KeyError(f"unknown joints {unknown} (joints: {list(self.joint_names)})")
-            commanded = {}
+            commanded = self.clip_targets(targets)
+            self.write_clipped(commanded)
+            return commanded
+
+    def clip_targets(self, targets: Mapping[str, float]) -> dict[str, float]:
+        """The goal positions :meth:`write_positions` would send (URDF rad, clipped to the joints' limits and
+        warned as there), without touching the bus or waiting for it. Raises KeyError for an unknown joint and
+        ValueError for a target that is not finite."""
+        unknown = sorted(set(targets) - self._by_joint.keys())
+        if unknown:
+            raise KeyError(f"unknown joints {unknown} (joints: {list(self.joint_names)})")
+        commanded = {}
+        with self._clip_lock:
             for joint, target in targets.items():
                 q = float(target)
                 if not math.isfinite(q):
@@ -317,9 +345,14 @@ class DynamixelHand:
                     self._clipping.add(joint)
                 else:
                     self._clipping.discard(joint)
+        return commanded
+
+    def write_clipped(self, commanded: Mapping[str, float]) -> None:
+        """One SYNC_WRITE of goal positions that :meth:`clip_targets` returned (URDF rad, within limits)."""
+        with self._lock:
+            self._require_connected("writing goal positions")
             if commanded:
                 self._sync_write_goal({self._by_joint[j].id: self._by_joint[j].ticks(q) for j, q in commanded.items()})
-            return commanded
 
     def torque(self, on: bool) -> None:
         """Enables (holding the present position, never jumping to an old goal) or disables torque."""

@@ -95,6 +95,18 @@ def spawn_entry(name: str, model: str, scale: float, fixed: bool) -> dict[str, A
     return entry
 
 
+def _release_freed_memory() -> None:
+    """Hand the heap that a dropped world freed back to the kernel (glibc's ``malloc_trim``). A reset holds two
+    worlds for a moment (the new one is built before the old one goes); without this the process kept the peak
+    (+98 MiB over the first resets of the kitchen, then flat)."""
+    import ctypes
+
+    try:
+        ctypes.CDLL(None).malloc_trim(0)
+    except (OSError, AttributeError):  # not glibc: the allocator keeps what it keeps
+        pass
+
+
 class SimCell:
     def __init__(self, spec: WorldSpec, camera: CameraSettings) -> None:
         self.spec = spec
@@ -227,10 +239,12 @@ class SimCell:
         old = self.world
         with old.lock:
             new_world.lock = old.lock  # the same lock guards the replacement
+            new_world.clock_offset_s = old.time_s  # simulated time goes on (never back) across the reset
             self.world = new_world
             self.robot.world = new_world
             self.spec = spec
             old.close()
+        _release_freed_memory()
         if self.render is not None:
             self.render.reset(spec)
         return list(new_world.scene.names)

@@ -75,8 +75,6 @@ class SimWorld:
 
         self.spec = spec
         self.lock = threading.RLock()
-        self.client = p.connect(p.DIRECT) if client is None else client
-        self._own_client = client is None
         try:
             self.robot = load_robot(spec.robot)
         except (KeyError, FileNotFoundError, ValueError) as exc:
@@ -89,8 +87,17 @@ class SimWorld:
         except SceneConfigError as exc:
             raise ContactError("INVALID_INPUT", str(exc)) from None
         self.render_mesh_budget = int(render_mesh_budget)
-        self.scene = build_scene(self.client, scene_config, spec.seed, render_mesh_budget=self.render_mesh_budget)
-        self._load_robot()
+        # Connected only once the spec is known to be good, and disconnected again if building fails: a physics
+        # server left behind by a refused reset_scene held its memory for the node's lifetime (fuzzing sim_node's
+        # ~/reset_scene: +494 MiB over 30 requests, 17 of them refused).
+        self.client = p.connect(p.DIRECT) if client is None else client
+        self._own_client = client is None
+        try:
+            self.scene = build_scene(self.client, scene_config, spec.seed, render_mesh_budget=self.render_mesh_budget)
+            self._load_robot()
+        except BaseException:
+            self.close()
+            raise
         self.ops: list[tuple] = []  # run-time changes, replayed by mirrors (spawn/remove)
 
     # ------------------------------------------------------------------ building
@@ -103,6 +110,7 @@ class SimWorld:
         rpy = self.spec.robot_rpy if self.spec.robot_rpy is not None else mount["rpy"]
         pedestal = self.spec.pedestal if self.spec.pedestal is not None else mount["pedestal"]
         quat = p.getQuaternionFromEuler(rpy)
+        self.clock_offset_s = 0.0  # added to the scene's time (see time_s)
         self.T_world_base = np.eye(4)
         self.T_world_base[:3, :3] = np.asarray(p.getMatrixFromQuaternion(quat)).reshape(3, 3)
         self.T_world_base[:3, 3] = xyz
@@ -166,7 +174,9 @@ class SimWorld:
 
     @property
     def time_s(self) -> float:
-        return self.scene.time_s
+        """Simulated time [s]: the scene's, after ``clock_offset_s`` (a reset world continues its predecessor's
+        clock: ``/clock`` must never jump back, or every node on simulated time stalls until it catches up)."""
+        return self.clock_offset_s + self.scene.time_s
 
     @property
     def timestep_s(self) -> float:
