@@ -190,6 +190,21 @@ def test_overrides_win_and_add_parameters():
     assert cmd.index("--params-file") < cmd.index("message:=hi")  # later wins in ROS
 
 
+def test_args_expand_environment_variables(tmp_path):
+    path = tmp_path / "env.yaml"
+    path.write_text(f"nodes: [{{name: a, executable: {TALKER}, args: [play, '${{BAG}}', '${{RATE:-1.0}}', "
+                    "'x${BAG}y', '$HOME']}]\n")
+    (node,) = load_graph(path, environ={"BAG": "/data/my bag", "PATH": ""}).nodes
+    assert node.args == ("play", "/data/my bag", "1.0", "x/data/my bagy", "$HOME")  # only ${...} is expanded
+    (node,) = load_graph(path, environ={"BAG": "b", "RATE": "0.5"}).nodes
+    assert node.args[2] == "0.5"
+    (node,) = load_graph(path, environ={"BAG": "b", "RATE": ""}).nodes
+    assert node.args[2] == "1.0"  # empty counts as unset for a default, as in a shell
+    with pytest.raises(GraphError) as info:
+        load_graph(path, environ={})
+    assert str(info.value).startswith(f"{path}: nodes[0] ('a'): 'args' names ${{BAG}}, but BAG is not set")
+
+
 @pytest.mark.parametrize(
     ("override", "message"),
     [

@@ -17,7 +17,7 @@ Graph file
       - name: talker                   # node name (-r __node:=NAME) and log prefix; unique
         package: contact_common        # ROS package (ros2 run / launch_ros lookup)
         executable: some_exe           # as in `ros2 run PKG EXE`; or a path (see below)
-        args: [--flag, value]          # optional, before --ros-args
+        args: [--flag, value]          # optional, before --ros-args; ${VAR} / ${VAR:-default} expanded
         namespace: /robot              # optional (-r __ns:=NS), absolute
         parameters: {rate_hz: 10.0}    # optional inline parameters (-p NAME:=VALUE);
                                        #   nested mappings become dotted names
@@ -34,6 +34,10 @@ Graph file
   An ``executable`` with a ``/`` is a file, relative to the graph file's folder; a ``.py``
   file runs with the Python interpreter running ``contact_launch``, anything else must be
   executable.  ``package`` is optional (informational) for such files.
+* ``args`` may name environment variables of the ``contact_launch`` process: ``${NAME}`` (an
+  error when unset) or ``${NAME:-default}`` (the default when unset or empty), e.g. the bag a
+  player replays (``config/graphs/replay.yaml``).  A generated launch file holds the values
+  of the generation.
 * Parameter precedence, lowest first: ``params_file``, ``parameters``, ``-p`` on the
   ``contact_launch`` command line (the node's command line puts them in that order, and in
   ROS the later one wins).
@@ -291,12 +295,32 @@ def _resolve_executable(
     return path
 
 
-def _node_args(entry: Mapping, where: str) -> tuple[str, ...]:
+_ENV_REFERENCE = re.compile(r"\$\{([A-Za-z_][A-Za-z0-9_]*)(?::-([^}]*))?\}")
+
+
+def _expand(text: str, environ: Mapping[str, str], where: str) -> str:
+    """``${NAME}`` -> the variable from ``environ`` (an error when it is unset); ``${NAME:-default}`` -> the
+    variable, or ``default`` when it is unset or empty (as a POSIX shell does)."""
+
+    def value(match: re.Match) -> str:
+        name, default = match.group(1), match.group(2)
+        found = environ.get(name)
+        if default is not None:
+            return found or default
+        if found is None:
+            raise GraphError(f"{where}: 'args' names ${{{name}}}, but {name} is not set in the environment "
+                             f"(set it, or write ${{{name}:-default}})")
+        return found
+
+    return _ENV_REFERENCE.sub(value, text)
+
+
+def _node_args(entry: Mapping, where: str, environ: Mapping[str, str]) -> tuple[str, ...]:
     args = entry.get("args", [])
     plain = isinstance(args, list) and all(isinstance(a, str | int | float) and not isinstance(a, bool) for a in args)
     if not plain:
         raise GraphError(f"{where}: 'args' must be a list of strings, got {args!r}")
-    return tuple(str(a) for a in args)
+    return tuple(_expand(str(a), environ, where) for a in args)
 
 
 def _node_namespace(entry: Mapping, where: str) -> str | None:
@@ -374,7 +398,7 @@ def _load_node(
         executable=executable,
         path=path,
         package=package,
-        args=_node_args(entry, where),
+        args=_node_args(entry, where, environ),
         namespace=_node_namespace(entry, where),
         parameters=_flatten_parameters(entry.get("parameters", {}), where),
         params_file=_node_params_file(entry, graph_dir, where),

@@ -93,6 +93,18 @@ def object_cloud_array(objects: Sequence[LabelledCloud], frame_id: str, stamp: A
     return out
 
 
+def objects_cloud(objects: Sequence[LabelledCloud], frame_id: str, stamp: Any) -> Any:
+    """Every labelled cloud in one PointCloud2 for viewers (Foxglove, RViz): x, y, z, normal_x/y/z and ``object``,
+    the index of the cloud's object in ``objects`` (as float32; colour by it). No objects: an empty cloud."""
+    points = [obj.cloud.points for obj in objects]
+    normals = [obj.cloud.normals for obj in objects]
+    index = [np.full(len(p), i, np.float32) for i, p in enumerate(points)]
+    if not points:
+        points, normals, index = [np.zeros((0, 3), np.float32)], [np.zeros((0, 3), np.float32)], [np.zeros(0)]
+    return points_to_cloud(np.concatenate(points), frame_id, stamp, normals=np.concatenate(normals),
+                           object=np.concatenate(index))
+
+
 def request_prompts(prompts: Sequence[str], standing: Sequence[str]) -> list[str]:
     """A ``segment_objects`` request's prompts: none = the standing prompts; blank ones are dropped, and a request
     of blank prompts only is refused (it would otherwise be answered, silently, for the standing prompts)."""

@@ -4,7 +4,8 @@ Colour, aligned depth and camera info (and, for the ``ground_truth`` backend, th
 ``camera/segmentation``) are grouped by stamp with the stack's approximate-time synchroniser.  Each
 synchronised frame is segmented for the standing prompts (parameter ``prompts``) and published on ``objects``;
 ``segment_objects`` answers other prompts on the latest synchronised frame.  Every object: 2048 points with
-outward normals in ``base_frame``, the object frame (centroid + principal axes) and its box size.
+outward normals in ``base_frame``, the object frame (centroid + principal axes) and its box size.  The last
+answer's clouds are also latched on ``~/clouds`` as one PointCloud2 (field ``object``: the index) for viewers.
 
 The camera's pose in ``base_frame`` comes from ``/tf_static`` (``sim_node`` publishes ``world`` → ``base_link``
 → ``camera_color_optical_frame``; a real cell's calibration can be published there too) unless ``camera_pose``
@@ -20,7 +21,7 @@ from __future__ import annotations
 from typing import Any
 
 from rclpy.node import Node
-from sensor_msgs.msg import CameraInfo, Image
+from sensor_msgs.msg import CameraInfo, Image, PointCloud2
 from tf2_msgs.msg import TFMessage
 
 from contact_common.errors import ContactError
@@ -39,7 +40,7 @@ from contact_interfaces.srv import SegmentObjects
 from contact_perception.core.detectors import camera_pose, cloud_params, make_backend
 from contact_perception.core.pipeline import Perception
 from contact_perception.latest_frame import LatestFrame
-from contact_perception.messages import object_cloud_array, request_prompts
+from contact_perception.messages import object_cloud_array, objects_cloud, request_prompts
 from contact_perception.nodes.segmentation_interface import INTERFACE, TOPICS
 
 
@@ -80,6 +81,7 @@ class SegmentationNode(Node):
         if fixed_pose is None:
             declared_subscription(self, INTERFACE, "/tf_static", TFMessage, self._on_tf)
         self._pub = declared_publisher(self, INTERFACE, "objects", ObjectCloudArray)
+        self._clouds = declared_publisher(self, INTERFACE, "~/clouds", PointCloud2)
         serve = guarded_service(self._segment, self.get_logger(), label="segment_objects")
         self.create_service(SegmentObjects, INTERFACE.service("segment_objects").name, serve)
         self.get_logger().info(
@@ -110,6 +112,7 @@ class SegmentationNode(Node):
             self.get_logger().error(f"frame failed: {type(exc).__name__}: {exc}", throttle_duration_sec=2.0)
             return
         self._pub.publish(object_cloud_array(result.objects, self.base_frame, msgs[0].header.stamp))
+        self._clouds.publish(objects_cloud(result.objects, self.base_frame, msgs[0].header.stamp))
         self.frames_processed += 1
         if result.unmatched:
             self.get_logger().info(result.message, throttle_duration_sec=5.0)
@@ -120,6 +123,7 @@ class SegmentationNode(Node):
         prompts = request_prompts(request.prompts, self.prompts)
         result = self.perception.run(self.latest.frame(), prompts, int(request.max_per_prompt) or 1)
         response.objects = object_cloud_array(result.objects, self.base_frame, self.latest.stamp)
+        self._clouds.publish(objects_cloud(result.objects, self.base_frame, self.latest.stamp))
         return result.message
 
 

@@ -55,6 +55,8 @@ INTERFACE = NodeInterface(
     ),
     publications=(
         Endpoint("objects", "contact_interfaces/ObjectCloudArray", "clouds for the standing prompts, every frame"),
+        Endpoint("~/clouds", "sensor_msgs/PointCloud2", "the last answer's clouds in one, field object = index "
+                 "(for viewers: Foxglove, RViz)", "latched"),
     ),
     services=(
         Endpoint("segment_objects", "contact_interfaces/SegmentObjects", "prompts -> clouds, latest frame", "-"),
