@@ -25,6 +25,7 @@
   <exec_depend>contact_geometry</exec_depend>
   <exec_depend>pinocchio</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
+  <exec_depend>ompl</exec_depend>
   <!-- pip-only (requirements/requirements.txt, pinned in constraints.txt): coal, qpsolvers, toppra, trimesh -->
   <!-- The grasp QP's solvers behind qpsolvers (DAQP, ProxQP) are pip packages of requirements.txt too. -->
   <!-- Not declared: flexivrdk (Flexiv's RDK, for backend:=flexiv_rdk), installed by hand where Flexiv ships it;

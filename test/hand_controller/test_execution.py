@@ -157,7 +157,8 @@ def test_unreachable_grasp_and_bad_input(rizon):
         {"hand_joints": {**request.hand_joints, "bogus": 0.0}},
         {"hand_joints": {**request.hand_joints, "0": 99.0}},
         {"joint_torques": np.ones(3)},
-        {"joint_torques": np.full(16, 1e3)},
+        {"joint_torques": np.full(16, 1e4)},
+        {"joint_torques": np.full(16, np.nan)},
         {"palm_pose": np.r_[request.palm_pose[:3], 0.0, 0.0, 0.0, 2.0]},
         {"object_start_pose": np.full(7, np.nan)},
         {"time_from_start": np.zeros(2)},
@@ -169,6 +170,16 @@ def test_unreachable_grasp_and_bad_input(rizon):
         with pytest.raises(ContactError) as err:
             rizon.plan(GraspExecutionRequest(**{**request.__dict__, **change}), start_state(rizon))
         assert err.value.code == error_code("INVALID_INPUT"), change
+
+
+def test_torques_over_the_effort_limits_are_scaled_down_together(rizon):
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], torques=True)
+    tau = np.linspace(0.1, 3.0, len(request.joint_torques))  # the last ones over the LEAP's 0.95 N m
+    plan = rizon.plan(GraspExecutionRequest(**{**request.__dict__, "joint_torques": tau}), start_state(rizon))
+    effort = plan.phase("close").hand.efforts[-1]
+    limits = np.array([rizon.kin.robot.limits[n].effort for n in rizon.kin.hand_joint_names])
+    assert np.all(np.abs(effort) <= limits + 1e-12) and np.isclose(np.max(np.abs(effort) / limits), 1.0)
+    np.testing.assert_allclose(effort / np.linalg.norm(effort), tau / np.linalg.norm(tau))  # the direction kept
 
 
 def test_approach_into_the_scene_is_in_collision(rizon):

@@ -109,3 +109,41 @@ def test_bad_goals_get_their_codes_and_the_node_keeps_serving(cell):
     assert result.error_code == error_code("INVALID_INPUT")
     result, _ = run(ros, client, grasp_goal(dry_run=True))
     assert result.success, result.message + executor.output()
+
+
+def test_a_cancelled_goal_stops_the_drivers_and_ends_canceled(cell):
+    # A long carry (the object 0.3 m along x over 60 s): cancelled once it runs, the goal must end CANCELED well
+    # before the carry would (the fuzzer's 200 s goals kept running after their cancels until preempted).
+    import time
+
+    from action_msgs.msg import GoalStatus
+    from geometry_msgs.msg import PoseArray
+
+    ros, client, executor, _ = cell
+    goal = grasp_goal(dry_run=False)
+    start = np.array([goal.object_start_pose.position.x, goal.object_start_pose.position.y,
+                      goal.object_start_pose.position.z])
+    q = goal.object_start_pose.orientation
+    goal.object_trajectory = PoseArray()
+    goal.object_trajectory.header.frame_id = "base_link"
+    times = np.linspace(0.0, 60.0, 61)
+    for t in times:
+        lift = np.array([0.0, 0.0, 0.05 * t / 60.0])
+        goal.object_trajectory.poses.append(pose_msg(np.r_[start + lift, q.x, q.y, q.z, q.w]))
+    goal.time_from_start = [float(t) for t in times]
+    feedback = []
+    handle = ros.in_executor(lambda: client.send_goal_async(goal, feedback_callback=feedback.append))
+    assert handle.accepted
+    deadline = time.monotonic() + TIMEOUT
+    while not any(f.feedback.phase == "follow" for f in feedback) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert any(f.feedback.phase == "follow" for f in feedback), executor.output()
+    t0 = time.monotonic()
+    cancel = ros.in_executor(handle.cancel_goal_async)
+    assert len(cancel.goals_canceling) == 1  # accepted (it was refused before)
+    result = ros.in_executor(handle.get_result_async, TIMEOUT)
+    assert result.status == GoalStatus.STATUS_CANCELED, result.result.message
+    assert time.monotonic() - t0 < 10.0  # not the 60 s carry
+    assert not result.result.success and "cancel" in result.result.message
+    again, _ = run(ros, client, grasp_goal(dry_run=True))  # and it keeps serving
+    assert again.success, again.message

@@ -8,6 +8,7 @@ import pytest
 
 from contact_common.errors import ContactError, error_code
 from hand_controller.core.grasp.api import GraspRequest, refine_grasp
+from hand_controller.core.grasp.cloud import Obstacles
 from hand_controller.core.grasp.model import grasp_hand
 from hand_controller.core.grasp.refine import RefineConfig
 
@@ -162,6 +163,8 @@ def test_the_step_qp_is_solved_by_the_configured_solver():
     (dict(contact_points=BOX_CONTACTS + np.array([0.05, 0, 0])), "INVALID_CONTACTS"),
     (dict(method="magic"), "INVALID_INPUT"),
     (dict(heat=np.ones(7)), "INVALID_INPUT"),
+    (dict(scene_points=np.full((4, 3), np.nan)), "INVALID_INPUT"),
+    (dict(scene_points=np.zeros((4, 2))), "INVALID_INPUT"),
 ])
 def test_bad_input_gets_its_code(change, code):
     with pytest.raises(ContactError) as err:
@@ -200,3 +203,71 @@ def test_a_yaml_only_hand_gets_its_band_spheres_and_pairs():
     assert len(palm) == 1 and grasp.spheres.radius[palm[0]] == 0.03
     groups = {tuple(sorted(grasp.spheres.group[p])) for p in grasp.pairs}
     assert groups == {(grasp.finger_names.index("index"), grasp.finger_names.index("thumb"))}
+
+
+def table_points(z, side=45, half=0.3, seed=1):
+    """A table top at height ``z`` [m] under the box, ``2 half`` wide, sampled evenly as perception's
+    farthest-point-sampled clouds are (a grid with a tenth of a spacing of jitter)."""
+    rng = np.random.default_rng(seed)
+    u = np.linspace(-half, half, side)
+    xy = np.stack(np.meshgrid(u, u), -1).reshape(-1, 2)
+    xy += rng.uniform(-0.05, 0.05, xy.shape) * (u[1] - u[0])
+    return np.c_[xy, np.full(len(xy), z)]
+
+
+def hand_clearance(res, obstacles):
+    """The smallest clearance of the result's hand spheres from the obstacles [m] (negative: inside)."""
+    hand = grasp_hand("leap_hand")
+    centres = hand.sphere_centres(hand.pose_q(res.palm_pose, res.joint_positions))
+    return float((obstacles.clearance(centres)[0] - hand.spheres.radius).min())
+
+
+def test_obstacle_balls_close_the_gaps_of_a_sampled_plane():
+    table = table_points(0.0)
+    obstacles = Obstacles(table)
+    spacing = np.median(obstacles.tree.query(table, k=2)[0][:, 1])
+    assert spacing / np.sqrt(2) <= obstacles.point_radius <= spacing
+    probe = np.c_[np.random.default_rng(2).uniform(-0.25, 0.25, (500, 2)), np.zeros(500)]
+    clear, _ = obstacles.clearance(probe)
+    assert (clear < 0).all()  # no point of the plane lies between the balls
+    above = obstacles.clearance(np.array([[0.0, 0.0, 0.05]]))
+    assert above[0][0] == pytest.approx(0.05 - obstacles.point_radius, abs=obstacles.point_radius)
+    assert above[1][0, 2] > 0.5  # pushed up, away from the table
+
+
+def test_wbr_keeps_the_hand_out_of_the_table():
+    # The box on a table 1 cm below it: without the table the fingers reach through it, with it they stay out.
+    table = table_points(-0.04)
+    obstacles = Obstacles(table)
+    free = refine_grasp(request())
+    assert free.success and hand_clearance(free, obstacles) < -0.01
+    res = refine_grasp(request(scene_points=table))
+    assert res.success, res.status
+    assert hand_clearance(res, obstacles) >= -RefineConfig().penetration_tol_m
+    assert res.max_penetration <= RefineConfig().penetration_tol_m
+
+
+def test_scene_points_out_of_reach_change_nothing():
+    far = table_points(0.0) + np.array([3.0, 0.0, 0.0])
+    a, b = refine_grasp(request()), refine_grasp(request(scene_points=far))
+    assert a.fingers == b.fingers
+    np.testing.assert_allclose(a.joint_positions, b.joint_positions)
+
+
+def test_palm_directions_turn_away_from_the_support():
+    from hand_controller.core.grasp.assignment import palm_direction, palm_directions
+    from hand_controller.core.grasp.cloud import ObjectCloud
+
+    cloud = ObjectCloud(*BOX)
+    below = nearest(BOX[0], [[0.01, 0.0, -0.03], [-0.01, 0.01, -0.03], [0.0, -0.01, -0.03]])  # the bottom face
+    outward = np.tile([0.0, 0.0, -1.0], (3, 1))
+    table = Obstacles(table_points(-0.04))
+    assert palm_direction(cloud, below, outward)[2] < -0.9  # alone, the palm would go under the table
+    dirs = palm_directions(cloud, below, outward, table)
+    assert len(dirs) == 2 and dirs[-1][2] > 0.99  # opposite directions: no bisector, the second is up
+    side = nearest(BOX[0], [[0.03, 0.0, 0.0], [0.03, 0.01, 0.0], [0.03, -0.01, 0.0]])
+    side_dirs = palm_directions(cloud, side, np.tile([1.0, 0.0, 0.0], (3, 1)), table)
+    assert len(side_dirs) == 3 and side_dirs[1][2] > 0.5 and side_dirs[2][2] > 0.99
+    up = palm_directions(cloud, side, np.tile([0.0, 0.0, 1.0], (3, 1)), table)
+    assert len(up) == 1  # already away from the support
+    assert len(palm_directions(cloud, below, outward, None)) == 1

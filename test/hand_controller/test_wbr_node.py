@@ -12,7 +12,7 @@ from contact_common.conversions import array_to_point_msgs, array_to_wrench, poi
 from contact_common.errors import code_name
 from contact_common.testing import unique_node_name
 
-from .test_wbr import BOX, BOX_CONTACTS, LIFT
+from .test_wbr import BOX, BOX_CONTACTS, LIFT, table_points
 
 pytestmark = pytest.mark.dds
 
@@ -67,11 +67,29 @@ def test_a_good_request_is_refined_into_a_grasp(ros, wbr):
     ({"object_cloud": points_to_cloud(np.zeros((0, 3)), "object", normals=np.zeros((0, 3)))}, "INVALID_INPUT"),
     ({"object_cloud": points_to_cloud(BOX[0], "object")}, "INVALID_INPUT"),  # no normals
     ({"object_cloud": points_to_cloud(BOX[0], "camera", normals=BOX[1])}, "UNKNOWN_FRAME"),
+    ({"scene_cloud": points_to_cloud(BOX[0] + 1.0, "camera")}, "UNKNOWN_FRAME"),
 ])
 def test_bad_requests_get_their_code_and_the_node_keeps_serving(ros, wbr, change, code):
     res = refine(ros, good_request(**change))
     assert not res.success and code_name(res.error_code) == code and res.message
     assert refine(ros, good_request(max_iterations=5)).error_code in (0, 410)  # still answering
+
+
+def test_the_scene_cloud_keeps_the_hand_out_of_the_table(ros, wbr):
+    # The box on a table 1 cm below it (the core test's case, over DDS): no hand sphere ends inside the table.
+    from hand_controller.core.grasp.api import palm_in_root
+    from hand_controller.core.grasp.cloud import Obstacles
+    from hand_controller.core.grasp.model import grasp_hand
+
+    table = table_points(-0.04)
+    res = refine(ros, good_request(scene_cloud=points_to_cloud(table, "object")))
+    assert res.success, res.message
+    hand = grasp_hand("leap_hand")
+    joints = dict(zip(res.hand_joints.name, res.hand_joints.position, strict=True))
+    q = hand.pose_q(pose_to_matrix(res.palm_pose) @ np.linalg.inv(palm_in_root(hand)),
+                    np.array([joints[n] for n in hand.joint_names]))
+    clear, _ = Obstacles(table).clearance(hand.sphere_centres(q))
+    assert (clear - hand.spheres.radius).min() >= -0.001
 
 
 def test_an_empty_frame_is_refused(ros, wbr):

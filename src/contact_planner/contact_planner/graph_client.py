@@ -11,9 +11,10 @@ plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud 
            objects as obstacles (less the points within ``support_clearance_m`` of the object: its support),
            the sub-task's waypoints
 predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``, a whole
-           object touched no lower than ``contact_clearance_m`` above its lowest point
+           object touched no lower than ``contact_clearance_m`` (or ``contact_clearance_fraction`` of its
+           height, where less) above its lowest point
 refine     ``refine_grasp`` (wbr_node) on the best proposal whose grasp the arm can reach (an ``execute_grasp`` dry
-           run), the next one otherwise
+           run), the next one otherwise; the other objects (the table included) as the scene the hand keeps out of
 execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers, clear of the other
            objects (the scene cloud) and of the object on the way to it
 check      ``<sim>/get_object_states`` where the simulator runs (ground truth), else ``segment_objects`` again:
@@ -37,6 +38,7 @@ import numpy as np
 from rclpy.action import ActionClient
 from rclpy.callback_groups import ReentrantCallbackGroup
 from scipy.spatial import cKDTree
+from tf2_msgs.msg import TFMessage
 
 from contact_common.conversions import (
     cloud_xyz_normals,
@@ -44,8 +46,10 @@ from contact_common.conversions import (
     points_to_cloud,
     pose_array_to_array,
     pose_to_matrix,
+    transform_to_matrix,
 )
 from contact_common.errors import code_name
+from contact_common.qos import LATCHED
 from contact_geometry.rotations import invert_transform, matrix_to_quaternion, rotation_angle, transform_points
 from contact_interfaces.action import ExecuteGrasp
 from contact_interfaces.srv import (
@@ -79,10 +83,12 @@ class GraphClientConfig:
     goal_tolerance_rad: float = 0.1745  # 10 degrees
     workspace_margin_m: float = 0.3  # planner bounds: the objects' bounding box grown by this
     support_clearance_m: float = 0.015  # obstacle points this close to the object at its start are its support
-    # A whole object standing on something is touched no lower than this above its lowest point: the fingers and
-    # the palm must fit between the contacts and the support (a LEAP fingertip link is ~3 cm across, its palm
-    # 4 cm thick). Objects under twice this height and parts (a handle) are not restricted.
+    # A whole object standing on something is touched no lower than this above its lowest point, or than this
+    # fraction of its height where that is less: the fingers and the palm must fit between the contacts and the
+    # support (a LEAP fingertip link is ~3 cm across, its palm 4 cm thick). Parts (a handle) are not restricted.
     contact_clearance_m: float = 0.05
+    contact_clearance_fraction: float = 0.4
+    min_refine_s: float = 5.0  # a proposal after the first is refined only with this much of the stage left [s]
 
 
 def _wait(future: Any, timeout_s: float, what: str) -> Any:
@@ -129,6 +135,14 @@ class GraphClient:
                                                                     callback_group=group)
         self._execute = ActionClient(node, ExecuteGrasp, "execute_grasp", callback_group=group)
         self._start_truth: dict[str, np.ndarray] | None = None  # ground truth before the task (remember_start)
+        # Static transforms (parent, child) -> 4x4: the simulator's ground truth is in its world frame.
+        self._static: dict[tuple[str, str], np.ndarray] = {}
+        node.create_subscription(TFMessage, "/tf_static", self._on_tf_static, LATCHED, callback_group=group)
+
+    def _on_tf_static(self, msg: Any) -> None:
+        for t in msg.transforms:
+            self._static[(t.header.frame_id.lstrip("/"), t.child_frame_id.lstrip("/"))] = transform_to_matrix(
+                t.transform)
 
     # ------------------------------------------------------------------------------------------- plumbing
 
@@ -214,8 +228,9 @@ class GraphClient:
         req.object_cloud = obj.cloud
         req.target_pose_delta = self._motion_delta(plan["response"].trajectory)
         height = plan["points"][:, 2] - plan["points"][:, 2].min()  # the base frame's z is up (REP 103)
-        if not subtask.part and height.max() > 2.0 * self.config.contact_clearance_m:
-            req.region_mask = (height >= self.config.contact_clearance_m).astype(np.uint8).tobytes()
+        if not subtask.part:
+            floor = min(self.config.contact_clearance_m, self.config.contact_clearance_fraction * height.max())
+            req.region_mask = (height >= floor).astype(np.uint8).tobytes()
         res = self._call("predict_contacts", req, timeout_s)
         if not res.heatmaps:
             raise StageFailure("NO_FEASIBLE_GRASP", "predict_contacts returned no proposal")
@@ -223,17 +238,21 @@ class GraphClient:
 
     def refine(self, subtask: Any, objects: Any, contacts: Any, timeout_s: float) -> Any:
         plan_obj = self._object(objects, subtask.object_id)
+        scene = points_to_cloud(_other_points(objects, plan_obj), plan_obj.header.frame_id)
         failures = []
         deadline = time.monotonic() + timeout_s
         # Best proposal first; the next one when no grasp realises it, or when the arm cannot take the hand to
         # the grasp (an execute_grasp dry run: the wrench refinement knows the object, not the table under it).
         for i, proposal in enumerate(contacts["response"].heatmaps):
             left = deadline - time.monotonic()
-            if left <= 0.1:
+            if left <= 0.1 or (i and left < self.config.min_refine_s):  # one cut short keeps wbr_node busy
+                failures.append(f"proposals {i + 1}-{len(contacts['response'].heatmaps)}: not tried, "
+                                f"{max(left, 0.0):.1f} s of the stage's {timeout_s:g} s left")
                 break
             req = RefineGrasp.Request(hand=self.hand, proposal=proposal, method="wbr", seed=self.config.seed)
             req.header = plan_obj.header
             req.object_cloud = plan_obj.cloud
+            req.scene_cloud = scene  # the hand stays out of the table and the neighbours
             try:
                 grasp = {"proposal": proposal, "object": plan_obj, "response": self._call("refine_grasp", req, left)}
             except StageFailure as exc:
@@ -293,11 +312,17 @@ class GraphClient:
             if not res.objects:
                 raise StageFailure("UNKNOWN_OBJECT", f"the simulator has no object {plan['object'].label!r}")
             state = res.objects[0].pose
-            # Ground truth is the body's base pose; the perceived object frame sits at an offset from it that the
-            # object carries along: compare the motion of both from their start.
+            # Ground truth is the body's base pose in the simulator's world frame; the perceived object frame (in
+            # the robot's frame) sits at an offset from it that the object carries along: the body's motion, taken
+            # into the robot's frame, moves the perceived pose.
+            frame = plan["object"].header.frame_id.lstrip("/")
+            world_robot = np.eye(4) if frame == "world" else self._static.get(("world", frame))
+            if world_robot is None:
+                raise StageFailure("NOT_READY", f"no world -> {frame} transform on /tf_static: the simulator's "
+                                                "ground truth cannot be put in the robot's frame")
             reached = pose_to_matrix(state)
             start_truth = self._start_truth.get(plan["object"].label, reached)
-            moved = reached @ invert_transform(start_truth)
+            moved = invert_transform(world_robot) @ reached @ invert_transform(start_truth) @ world_robot
             final = moved @ pose_to_matrix(plan["object"].pose)
         else:
             again = self._call("segment_objects", SegmentObjects.Request(prompts=[plan["object"].label]), timeout_s)

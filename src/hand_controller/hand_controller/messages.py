@@ -189,6 +189,13 @@ def grasp_request_from_message(request: Any, defaults: Mapping[str, Any]) -> Gra
         points, normals = cloud_xyz_normals(request.object_cloud, remove_nans=False)
     except ValueError as exc:
         raise ContactError("INVALID_INPUT", f"object_cloud: {exc}") from None
+    scene_frame = request.scene_cloud.header.frame_id
+    if scene_frame and scene_frame != frame:
+        raise ContactError("UNKNOWN_FRAME", f"scene_cloud is in {scene_frame!r} but the request is in {frame!r}")
+    try:
+        scene = cloud_to_points(request.scene_cloud) if request.scene_cloud.width * request.scene_cloud.height else None
+    except ValueError as exc:
+        raise ContactError("INVALID_INPUT", f"scene_cloud: {exc}") from None
     proposal = request.proposal
     explicit = len(request.contact_points) > 0
     contacts = point_msgs_to_array(request.contact_points if explicit else proposal.contact_points)
@@ -208,6 +215,7 @@ def grasp_request_from_message(request: Any, defaults: Mapping[str, Any]) -> Gra
         max_iterations=int(request.max_iterations) or int(defaults["max_iterations"]),
         seed=int(request.seed) if request.seed >= 0 else int(defaults["seed"]),
         length_scale=float(proposal.object_scale) if not explicit and proposal.object_scale > 0 else None,
+        scene_points=None if scene is None else scene.astype(np.float64),
     )
 
 

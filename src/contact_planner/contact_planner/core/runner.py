@@ -43,7 +43,7 @@ class StageBudgets:
     decompose: float = 20.0
     plan: float = 20.0
     predict: float = 20.0
-    refine: float = 20.0
+    refine: float = 40.0  # several proposals, each refined with the scene and dry-run on the arm
     execute: float = 180.0
     check: float = 10.0
 

@@ -23,43 +23,12 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.node import Node
 
 from contact_common.errors import error_code
-from contact_common.node import Endpoint, NodeInterface, Param, declare_parameters, main_for, read_parameters
+from contact_common.node import declare_parameters, main_for, read_parameters
 from contact_interfaces.action import ExecuteTask
 from contact_planner.core.report import write_run
 from contact_planner.core.runner import StageBudgets, TaskRunner
 from contact_planner.graph_client import GraphClient, GraphClientConfig
-
-STAGE_PARAMS = tuple(Param(f"budget_{s}_s", getattr(StageBudgets(), s), f"time budget of the {s} stage [s]")
-                     for s in ("segment", "decompose", "plan", "predict", "refine", "execute", "check"))
-
-INTERFACE = NodeInterface(
-    package="contact_planner",
-    executable="task_runner_node",
-    node_name="task_runner",
-    summary="instruction -> moved object: segment, decompose, plan, predict, refine, execute, check (action)",
-    parameters=(
-        Param("robot", "flexiv_leap", "robot of goals that name none: flexiv_leap, flexiv_allegro, movo"),
-        Param("seed", 0, "seed of goals with seed < 0"),
-        Param("sim_namespace", "sim", "simulator namespace for the ground-truth check; empty = a real cell"),
-        Param("runs_dir", "runs", "each run writes <runs_dir>/<UTC time>/ (summary.json, report.html, bag)"),
-        Param("record_bag", True, "record the run's topics into the run folder (MCAP)"),
-        Param("record_topics", ["/objects", "/camera/color/image_raw", "/joint_states", "/tf_static"],
-              "topics recorded with record_bag"),
-        *STAGE_PARAMS,
-    ),
-    clients=(
-        Endpoint("segment_objects", "contact_interfaces/srv/SegmentObjects", "objects from the camera", "-"),
-        Endpoint("decompose_task", "contact_interfaces/srv/DecomposeTask", "instruction -> sub-tasks", "-"),
-        Endpoint("plan_object_trajectory", "contact_interfaces/srv/PlanObjectTrajectory", "object trajectory", "-"),
-        Endpoint("predict_contacts", "contact_interfaces/srv/PredictContacts", "contact proposals", "-"),
-        Endpoint("refine_grasp", "contact_interfaces/srv/RefineGrasp", "hand pose and joints", "-"),
-        Endpoint("/sim/get_object_states", "contact_interfaces/srv/GetObjectStates", "ground truth (sim)", "-"),
-        Endpoint("execute_grasp", "contact_interfaces/action/ExecuteGrasp", "arm + hand on the drivers", "-"),
-    ),
-    actions=(
-        Endpoint("execute_task", "contact_interfaces/action/ExecuteTask", "run an instruction end to end", "-"),
-    ),
-)
+from contact_planner.nodes.task_runner_interface import INTERFACE
 
 
 class TaskRunnerNode(Node):

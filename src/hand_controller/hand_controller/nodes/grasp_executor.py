@@ -1,9 +1,6 @@
 """grasp_executor_node: the ``execute_grasp`` action — a refined grasp and an object trajectory become the arm and
-hand trajectories of ``hand_controller.core.arm.execution``, run phase by phase on the drivers' actions.
-
-Start state: the latest ``joint_states``; scene: the goal's ``scene_cloud``, else the ``scene_cloud`` topic (no object).
-A phase sends the arm and hand trajectories together (times shifted by ``start_delay_s``), waits for both;
-``dry_run`` returns them unsent. Position-controlled drivers: grasp torques go only with ``send_efforts``."""
+hand trajectories of ``hand_controller.core.arm.execution``, run phase by phase on the drivers' actions (the rest:
+``grasp_executor_interface.USAGE``)."""
 
 from __future__ import annotations
 
@@ -11,22 +8,13 @@ import time
 from typing import Any
 
 from control_msgs.action import FollowJointTrajectory
-from rclpy.action import ActionClient, ActionServer
+from rclpy.action import ActionClient, ActionServer, CancelResponse
 from rclpy.node import Node
 from sensor_msgs.msg import JointState, PointCloud2
 
 from contact_common.conversions import cloud_to_points
 from contact_common.errors import ContactError, fill_error, fill_ok
-from contact_common.node import (
-    Endpoint,
-    NodeInterface,
-    NodeStartError,
-    Param,
-    declare_parameters,
-    declared_subscription,
-    main_for,
-    read_parameters,
-)
+from contact_common.node import NodeStartError, declare_parameters, declared_subscription, main_for, read_parameters
 from contact_interfaces.action import ExecuteGrasp
 from hand_controller.core.arm.execution import ExecutionConfig, GraspExecutionPlanner
 from hand_controller.core.arm.ik import ArmKinematics
@@ -35,34 +23,7 @@ from hand_controller.messages import (
     fill_execution_result,
     follow_joint_trajectory_goal,
 )
-
-INTERFACE = NodeInterface(
-    package="hand_controller",
-    executable="grasp_executor_node",
-    node_name="grasp_executor",
-    summary="execute_grasp: a refined grasp + an object trajectory → arm/hand trajectories, run on the drivers",
-    parameters=(
-        Param("robot", "flexiv_leap", "robot of config/robots the drivers serve; a goal's robot must be it or empty"),
-        Param("drivers_namespace", "", "prefix of the drivers' <controller>/follow_joint_trajectory; empty: ours"),
-        Param("velocity_scale", 0.5, "fraction of the URDF joint velocity limits the trajectories use"),
-        Param("arm_acceleration", 2.0, "arm joint acceleration limit [rad/s^2] (URDFs give none)"),
-        Param("seed", 0, "seed of the IK's random restarts"),
-        Param("start_delay_s", 0.05, "every phase's times are shifted by this much [s]"),
-        Param("send_efforts", False, "send the grasp torques as efforts (the position-controlled drivers refuse)"),
-        Param("preshape_fraction", 0.0, "approach/release hand posture: open + fraction (grasp - open); 0 = open"),
-        Param("squeeze_rad", 0.0, "close target beyond the refined joints towards the object [rad]"),
-        Param("torque_squeeze_rad", 0.0, "goals with joint_torques: close target this far along the torques [rad]"),
-    ),
-    subscriptions=(
-        Endpoint("joint_states", "sensor_msgs/JointState", "the drivers' joints: the start state"),
-        Endpoint("scene_cloud", "sensor_msgs/PointCloud2", "scene without the object, base frame", "sensor_data"),
-    ),
-    clients=(Endpoint("<controller>/follow_joint_trajectory", "control_msgs/action/FollowJointTrajectory",
-                      "the drivers: the arm's and the hand's group", "-"),),
-    actions=(Endpoint("execute_grasp", "contact_interfaces/action/ExecuteGrasp",
-                      "plan and (unless dry_run) run a grasp; feedback per phase", "-"),),
-    extra_usage=__doc__.split("\n\n", 1)[1] if __doc__ else "",
-)
+from hand_controller.nodes.grasp_executor_interface import INTERFACE
 
 
 class GraspExecutorNode(Node):
@@ -87,8 +48,10 @@ class GraspExecutorNode(Node):
         declared_subscription(self, INTERFACE, "joint_states", JointState,
                               lambda msg: self.state.update(zip(msg.name, msg.position, strict=False)))
         declared_subscription(self, INTERFACE, "scene_cloud", PointCloud2, self._on_scene)
-        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute,  # results
-                                   result_timeout=60)  # kept 60 s, not 900 s: 2000 goals had grown the node 79 MiB
+        self._driver_goals: list[Any] = []  # the running phase's driver goal handles (cancelled with the goal)
+        # Results kept 60 s, not 900 s: 2000 goals had grown the node 79 MiB.
+        self.server = ActionServer(self, ExecuteGrasp, "execute_grasp", execute_callback=self._execute,
+                                   cancel_callback=self._on_cancel, result_timeout=60)
 
     def planner(self, arm: str) -> GraspExecutionPlanner:
         if arm not in self.planners:
@@ -100,6 +63,11 @@ class GraspExecutorNode(Node):
             self.scene = cloud_to_points(msg)
         except ValueError as exc:
             self.get_logger().warning(f"scene_cloud ignored: {exc}")
+
+    def _on_cancel(self, _handle: Any) -> CancelResponse:
+        for goal_handle in list(self._driver_goals):  # the drivers stop and hold; the phase then ends
+            goal_handle.cancel_goal_async()
+        return CancelResponse.ACCEPT
 
     async def _execute(self, handle: Any) -> Any:
         result = ExecuteGrasp.Result()
@@ -115,18 +83,25 @@ class GraspExecutorNode(Node):
             if not request.dry_run:
                 t0 = time.monotonic()
                 for phase in plan.phases:
+                    if handle.is_cancel_requested:
+                        raise ContactError("EXECUTION_FAILED", f"canceled before {phase.name}")
                     handle.publish_feedback(ExecuteGrasp.Feedback(phase=phase.name, progress=0.0))
-                    await self._run_phase(phase)
+                    await self._run_phase(phase, handle)
                     handle.publish_feedback(ExecuteGrasp.Feedback(phase=phase.name, progress=1.0))
                 result.execution_time = time.monotonic() - t0
             fill_ok(result, "; ".join(plan.notes))
         except Exception as exc:  # noqa: BLE001 - every failure is the goal's answer; the node keeps serving
             fill_error(result, exc)
             result.execution_time = 0.0
-        (handle.succeed if result.success else handle.abort)()
+        finally:
+            self._driver_goals = []
+        if handle.is_cancel_requested and not result.success:
+            handle.canceled()
+        else:
+            (handle.succeed if result.success else handle.abort)()
         return result
 
-    async def _run_phase(self, phase: Any) -> None:
+    async def _run_phase(self, phase: Any, handle: Any) -> None:
         sent = []
         for traj in (t for t in (phase.arm, phase.hand) if t is not None):
             client = self.fjt_clients[traj.controller]
@@ -135,10 +110,16 @@ class GraspExecutorNode(Node):
             goal = follow_joint_trajectory_goal(phase, traj, time_offset_s=float(self.p["start_delay_s"]),
                                                 with_efforts=bool(self.p["send_efforts"]))
             sent.append((traj.controller, client.send_goal_async(goal)))
+        handles = []
         for controller, future in sent:
             goal_handle = await future
             if not goal_handle.accepted:
                 raise ContactError("EXECUTION_FAILED", f"{phase.name}: the {controller} driver rejected the goal")
+            handles.append((controller, goal_handle))
+        self._driver_goals = [h for _, h in handles]
+        if handle.is_cancel_requested:  # cancelled while the goals were on their way: _on_cancel saw none of them
+            self._on_cancel(handle)
+        for controller, goal_handle in handles:
             answer = (await goal_handle.get_result_async()).result
             if answer.error_code != FollowJointTrajectory.Result.SUCCESSFUL:
                 raise ContactError("EXECUTION_FAILED", f"{phase.name}: {controller} failed ({answer.error_code}): "

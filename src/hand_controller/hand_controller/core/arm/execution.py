@@ -14,15 +14,17 @@ position for the phase's duration (two points).
 
 Phases:
 
-1. ``pre_grasp`` — arm: joint-space straight line from the current configuration to the pre-grasp configuration
-   (the palm ``approach_distance`` back along the approach direction), checked for collisions at every 0.05 rad
-   of joint motion against the scene and, when the caller gives it, the object's own cloud (there is no arm
-   motion planner; a blocked line is ``IN_COLLISION``); hand: to its pre-shape (``preshape_fraction`` of the way
-   from the open pose to the grasp; approach, release and retreat use it too).
+1. ``pre_grasp`` — arm: from the current configuration to the pre-grasp configuration (the palm
+   ``approach_distance`` back along the approach direction), collision-free against the scene and, when the
+   caller gives it, the object's own cloud, checked at every 0.05 rad of joint motion: the joint-space straight
+   line when it is free, else a path of RRT-Connect in joint space (:mod:`.motion`, at most
+   ``arm_planning_time_s``; none found is ``IN_COLLISION``); hand: to its pre-shape (``preshape_fraction`` of
+   the way from the open pose to the grasp; approach, release and retreat use it too).
 2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: pre-shape.
 3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object, or by
    ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when
-   given) as the efforts of the last point; arm: holds.
+   given; scaled down together where one is over its joint's effort limit) as the efforts of the last point;
+   arm: holds.
 4. ``follow`` — arm: IK of ``T_object(t) · T_object(start)⁻¹ · T_palm`` (the grasp held fixed relative to the
    object) at every object pose, each solve seeded by the previous solution (one seed: the arm stays on one
    branch), consecutive solutions at most ``max_joint_step_rad`` apart; hand: holds the grasp and its efforts. An
@@ -60,6 +62,7 @@ import toppra.constraint
 
 from contact_common.errors import ContactError, error_code
 from hand_controller.core.arm.ik import ArmKinematics, IKSolution
+from hand_controller.core.arm.motion import free_joint_path, line_collision
 
 toppra.setup_logging("WARNING")
 
@@ -68,6 +71,7 @@ PHASES = ("pre_grasp", "approach", "close", "follow", "release", "retreat")
 # comes to rest exactly, so the drivers must not judge the hand's goal there by position or stopped velocity.
 GRASPING_PHASES = ("close", "follow")
 MAX_OFFSET_M = 1.0  # longest approach / retreat distance a goal may ask for [m] (a 1e300 m one overflowed the IK)
+MAX_TORQUE_NM = 1e3  # largest joint torque a goal may give [N m] (anything above is not a hand's torque)
 
 
 @dataclass(frozen=True)
@@ -100,6 +104,7 @@ class ExecutionConfig:
     # distribution the refinement balanced), where a squeeze along pre-shape → grasp pushes each finger by its
     # own travel and may leave one off the object. Capped by the drivers' torque limits.
     torque_squeeze_rad: float = 0.0
+    arm_planning_time_s: float = 2.0            # RRT-Connect's budget for a pre-grasp move the line cannot make
 
 
 @dataclass(frozen=True)
@@ -303,10 +308,14 @@ class GraspExecutionPlanner:
         order = list(given)
         efforts = np.array([torques[order.index(n)] for n in names])
         for n, e in zip(names, efforts, strict=True):
-            if not math.isfinite(e) or abs(e) > limits[n].effort:
-                raise ContactError("INVALID_INPUT", f"joint torque {e} N m of hand joint {n} is over its effort "
-                                   f"limit {limits[n].effort:g}")
-        return q, efforts
+            if not math.isfinite(e) or abs(e) > MAX_TORQUE_NM:
+                raise ContactError("INVALID_INPUT", f"joint torque {e} N m of hand joint {n} is not a torque a hand "
+                                   f"joint applies (finite, |tau| <= {MAX_TORQUE_NM:g} N m)")
+        # The hand cannot press harder than its effort limits: torques over them are scaled down together, which
+        # keeps the force distribution the refinement balanced (and the squeeze that follows it).
+        caps = np.array([limits[n].effort for n in names], dtype=float)
+        over = float(np.max(np.abs(efforts) / np.where(caps > 0, caps, np.inf), initial=0.0))
+        return q, efforts / over if over > 1.0 else efforts
 
     def _object_path(self, request: GraspExecutionRequest, start: np.ndarray) -> tuple[list[np.ndarray], float]:
         poses = np.asarray(request.object_trajectory, dtype=float).reshape(-1, 7)
@@ -386,10 +395,10 @@ class GraspExecutionPlanner:
             kin.set_scene(np.vstack([np.asarray(object_points, dtype=float).reshape(-1, 3),
                                      np.zeros((0, 3)) if scene_points is None else
                                      np.asarray(scene_points, dtype=float).reshape(-1, 3)]))
-            self._check_joint_line("pre_grasp", q_start, q_pre, preshape)
+            pre_path = self._free_path("pre_grasp", q_start, q_pre, preshape, seed)
             kin.set_scene(scene_points)
         else:
-            self._check_joint_line("pre_grasp", q_start, q_pre, preshape)
+            pre_path = self._free_path("pre_grasp", q_start, q_pre, preshape, seed)
         # Follow: the palm fixed relative to the object.
         rel = np.linalg.inv(obj0) @ palm
         follow = [grasp.q]  # the follow phase starts where the close phase ended; then one point per object pose
@@ -403,7 +412,7 @@ class GraspExecutionPlanner:
         arm = self._arm_trajectory
         hand = self._hand_trajectory
         phases = []
-        a = arm([q_start, q_pre])
+        a = arm(pre_path)
         phases.append(Phase("pre_grasp", a, hand([hand_start, preshape], min_s=a.duration_s)))
         phases[-1] = self._sync(phases[-1])
         a = arm(approach)
@@ -475,16 +484,32 @@ class GraspExecutionPlanner:
             path.append(self._step(phase, k, target, path[-1]))
         return path
 
-    def _check_joint_line(self, phase: str, qa: np.ndarray, qb: np.ndarray, hand: np.ndarray) -> None:
-        span = np.abs(self.kin.arm_positions(qb) - self.kin.arm_positions(qa)).max()
-        n = max(1, math.ceil(span / self.config.collision_step_rad))
-        for k in range(n + 1):
-            q = qa + (qb - qa) * (k / n)
-            q[self._hand_iq] = hand
-            hits = self.kin.collisions(q)
-            if hits:
-                raise ContactError("IN_COLLISION", f"{phase}: the joint-space line to the pre-grasp configuration "
-                                   f"collides at {k}/{n}: {', '.join(map(str, hits[:4]))}")
+    def _free_path(self, phase: str, qa: np.ndarray, qb: np.ndarray, hand: np.ndarray, seed: int
+                   ) -> list[np.ndarray]:
+        """Full configurations from ``qa`` to ``qb`` (the hand at ``hand``), collision-free (:mod:`.motion`)."""
+        kin, cfg = self.kin, self.config
+        template = qa.copy()
+        template[self._hand_iq] = hand
+
+        def full(arm_q: np.ndarray) -> np.ndarray:
+            return kin.with_arm(template, arm_q)
+
+        def free(arm_q: np.ndarray) -> bool:
+            return not kin.collisions(full(arm_q))
+
+        a, b = kin.arm_positions(qa), kin.arm_positions(qb)
+        try:
+            path = free_joint_path(free, a, b, kin.lower, kin.upper, resolution_rad=cfg.collision_step_rad,
+                                   time_s=cfg.arm_planning_time_s, seed=seed)
+        except ContactError as exc:
+            k = line_collision(free, a, b, cfg.collision_step_rad)
+            n = max(1, math.ceil(np.abs(b - a).max() / cfg.collision_step_rad))
+            hits = kin.collisions(full(a + (b - a) * (k / n))) if k is not None else []
+            raise ContactError("IN_COLLISION", f"{phase}: the joint-space line to the pre-grasp configuration "
+                               f"collides at {k}/{n}: {', '.join(map(str, hits[:4]))}; {exc.message}") from None
+        out = [full(q) for q in path]
+        out[0], out[-1] = qa, qb
+        return out
 
     # ---------------------------------------------------------------------------------------- trajectories
 

@@ -222,6 +222,12 @@ class ArmKinematics:
     def arm_positions(self, q: np.ndarray) -> np.ndarray:
         return np.asarray(q)[self._iq].copy()
 
+    def with_arm(self, q: np.ndarray, arm_positions: Sequence[float]) -> np.ndarray:
+        """A copy of full configuration ``q`` with the arm joints at ``arm_positions`` (arm order)."""
+        out = np.array(q, dtype=float)
+        out[self._iq] = np.asarray(arm_positions, dtype=float)
+        return out
+
     def palm_pose(self, q: np.ndarray) -> np.ndarray:
         """Forward kinematics: the hand root link's pose in the base frame (4×4) at full configuration ``q``."""
         pin.forwardKinematics(self.model, self.data, q)

@@ -16,6 +16,13 @@ Methods (:data:`METHODS`, the Table I comparison):
   step where its fingertip sphere's centre is within the contact band's upper bound of the object (or when one
   of its other link spheres touches it); forces are then solved for the contacts it ends at.
 
+Obstacles (``scene_points``: the support and the neighbours, as perceived) are kept to those within
+:data:`SCENE_REACH_M` of the object; every hand sphere must stay out of them (:class:`.cloud.Obstacles`): the
+assignment also tries palm directions away from them (:func:`.assignment.palm_directions`) and scores a
+candidate's rest pose down by how deep it goes into them, ``wbr`` re-ranks the best :data:`OBSTACLE_SCREEN` by
+that depth at their starting configurations and tries up to ``candidates`` + 3 of them, and the refinement keeps
+the spheres out as it keeps them out of the object.
+
 All three are judged by the same criterion (:meth:`.refine.State.success`). Target wrench: ``[F N, τ N·m]`` about
 the object frame's origin; internally moved to the cloud's centroid and non-dimensionalised by the length scale
 L (default: the cloud's bounding radius about its centroid) and normalised, so the residual is relative and the
@@ -35,7 +42,7 @@ import numpy as np
 from contact_common.errors import ContactError
 from contact_description.hands import HAND_NAMES
 from hand_controller.core.grasp.assignment import Candidate, candidates, initial_configuration
-from hand_controller.core.grasp.cloud import ObjectCloud
+from hand_controller.core.grasp.cloud import ObjectCloud, Obstacles
 from hand_controller.core.grasp.model import GraspHand, grasp_hand
 from hand_controller.core.grasp.refine import Outcome, Problem, RefineConfig, State, refine
 
@@ -49,6 +56,10 @@ MAX_FRICTION = 10.0
 # torques to inf in a "successful" grasp (found by bench/fuzz.py).
 MAX_FORCE_N = 1e4
 MAX_TORQUE_NM = 1e3
+# Scene points farther than this from the object's cloud cannot meet the hand (a LEAP Hand spans ~0.25 m) [m].
+SCENE_REACH_M = 0.3
+# With obstacles, this many assignments are screened by their starting configuration (:func:`_clear_first`).
+OBSTACLE_SCREEN = 12
 
 
 @dataclass
@@ -67,6 +78,7 @@ class GraspRequest:
     max_iterations: int = 100
     seed: int = 0  # accepted for the interface: the core draws no random numbers (deterministic for any seed)
     length_scale: float | None = None  # L [m]; None: the cloud's bounding radius
+    scene_points: np.ndarray | None = None  # (M, 3) obstacles the hand must stay clear of [m]; None/empty = none
 
 
 @dataclass
@@ -114,6 +126,7 @@ class Validated:
     length_scale: float
     friction: float
     heat: np.ndarray | None
+    obstacles: Obstacles | None = None
 
 
 def validate(req: GraspRequest) -> Validated:
@@ -180,7 +193,19 @@ def validate(req: GraspRequest) -> Validated:
         raise ContactError("INVALID_INPUT", f"length scale must be > 0, got {req.length_scale}")
     about_centroid = np.concatenate([wrench[:3], wrench[3:] - np.cross(cloud.centroid, wrench[:3])])
     unit, norm = unit_wrench(about_centroid, scale)
-    return Validated(hand, cloud, c, -cloud.inward[idx], unit, norm, scale, mu, heat)
+    return Validated(hand, cloud, c, -cloud.inward[idx], unit, norm, scale, mu, heat, _obstacles(req, cloud))
+
+
+def _obstacles(req: GraspRequest, cloud: ObjectCloud) -> Obstacles | None:
+    if req.scene_points is None or len(req.scene_points) == 0:
+        return None
+    pts = np.asarray(req.scene_points, dtype=np.float64)
+    if pts.ndim != 2 or pts.shape[1] != 3:
+        raise ContactError("INVALID_INPUT", f"scene points must be (M, 3), got shape {pts.shape}")
+    if not np.isfinite(pts).all():
+        raise ContactError("INVALID_INPUT", "scene cloud has NaN or infinite points")
+    near = np.linalg.norm(pts - cloud.centroid, axis=1) <= cloud.radius + SCENE_REACH_M
+    return Obstacles(pts[near]) if near.any() else None
 
 
 def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidates_kept: int = 3) -> GraspResult:
@@ -190,13 +215,18 @@ def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidat
     v = validate(req)
     cfg = config or RefineConfig()
     cfg = RefineConfig(**{**cfg.__dict__, "max_iterations": int(req.max_iterations)})
-    cands = candidates(v.hand, v.cloud, v.contacts, v.outward, v.heat, keep=candidates_kept
-                       if req.method == "wbr" else 1)
+    keep = (candidates_kept + (3 if v.obstacles is not None else 0)) if req.method == "wbr" else 1
+    if v.obstacles is not None and req.method == "wbr":
+        cands = _clear_first(v, candidates(v.hand, v.cloud, v.contacts, v.outward, v.heat, keep=OBSTACLE_SCREEN,
+                                           obstacles=v.obstacles))[:keep]
+    else:
+        cands = candidates(v.hand, v.cloud, v.contacts, v.outward, v.heat, keep=keep, obstacles=v.obstacles)
     best: tuple[float, Outcome, Candidate] | None = None
     tried, total = 0, 0
     for cand in cands:
         tried += 1
-        problem = Problem(v.hand, v.cloud, cand.fingers, v.unit_wrench, v.friction, v.length_scale, cfg)
+        problem = Problem(v.hand, v.cloud, cand.fingers, v.unit_wrench, v.friction, v.length_scale, cfg,
+                          v.obstacles)
         if req.method != "baseline":
             initial_configuration(v.hand, cand, v.contacts + v.hand.tip_radius * v.outward)
         if req.method == "wbr":
@@ -217,6 +247,20 @@ def refine_grasp(req: GraspRequest, config: RefineConfig | None = None, candidat
     res = _result(req, v, cand, out, time.perf_counter() - t0, cfg)
     res.candidates_tried, res.total_iterations = tried, total
     return res
+
+
+def _clear_first(v: Validated, cands: list[Candidate]) -> list[Candidate]:
+    """``cands`` re-ranked by their starting configurations (fingers by IK on the contacts, the others open):
+    the assignment score less the deepest any hand sphere goes into the obstacles there (per 5 mm)."""
+    hand, targets = v.hand, v.contacts + v.hand.tip_radius * v.outward
+    ranked = []
+    for cand in cands:
+        q, _ = initial_configuration(hand, cand, targets)
+        clear, _ = v.obstacles.clearance(hand.sphere_centres(q))
+        depth = float(np.max(hand.spheres.radius - clear, initial=0.0))
+        ranked.append((cand.score - max(depth, 0.0) / 0.005, cand))
+    ranked.sort(key=lambda rc: -rc[0])  # stable
+    return [c for _, c in ranked]
 
 
 def _merit(problem: Problem, st: State) -> float:

@@ -12,7 +12,8 @@ Candidates are scored without IK (cheap): agreement with the predicted heatmap �
 normalised) at the cloud points nearest the fingertips each finger can reach (the nearest sample of its
 workspace table to its target) — minus the reachability error (distance from that sample to the target, per
 1 cm), minus the palm's penetration into the object (its collision spheres, per 5 mm), minus the fit's RMS (per
-2 cm). The best few get per-finger IK (:func:`contact_description.hands.solve_finger_ik`) and go to the
+2 cm), and, with obstacles (the support, the neighbours), minus the deepest any hand sphere of the rest pose goes
+into them (per 5 mm). The best few get per-finger IK (:func:`contact_description.hands.solve_finger_ik`) and go to the
 refinement.
 """
 
@@ -24,7 +25,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from contact_description.hands import solve_finger_ik
-from hand_controller.core.grasp.cloud import ObjectCloud
+from hand_controller.core.grasp.cloud import ObjectCloud, Obstacles
 from hand_controller.core.grasp.model import GraspHand
 
 
@@ -88,17 +89,38 @@ def palm_direction(cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray
     return perp / np.linalg.norm(perp)
 
 
+def palm_directions(cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray,
+                    obstacles: Obstacles | None = None) -> list[np.ndarray]:
+    """Where the palm may go: :func:`palm_direction`, and with obstacles, when it points less than 60° away from
+    them, also the direction away from the nearest obstacle point (from the support: up, for an object on a
+    table) and the two's bisector — contacts low on an object would otherwise put the palm under the table."""
+    first = palm_direction(cloud, contacts, outward)
+    if obstacles is None:
+        return [first]
+    _, i = obstacles.tree.query(cloud.centroid)
+    away = cloud.centroid - obstacles.points[i]
+    if np.linalg.norm(away) < 1e-9:
+        return [first]
+    away /= np.linalg.norm(away)
+    if first @ away >= 0.5:
+        return [first]
+    mid = first + away
+    # Nearly opposite (more than ~160 deg apart): the bisector is ill-defined, the two suffice.
+    return [first, away] if np.linalg.norm(mid) < 0.35 else [first, mid / np.linalg.norm(mid), away]
+
+
 def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outward: np.ndarray,
-               heat: np.ndarray | None, keep: int = 3) -> list[Candidate]:
+               heat: np.ndarray | None, keep: int = 3, obstacles: Obstacles | None = None) -> list[Candidate]:
     """The ``keep`` best assignments, best first (their configurations: :func:`initial_configuration`, computed
-    by the caller when it needs them). Deterministic."""
+    by the caller when it needs them); each ordered choice of fingers once per palm direction
+    (:func:`palm_directions`). Deterministic."""
     k = len(contacts)
     targets = contacts + hand.tip_radius * outward
     rest_q = hand.neutral_q(hand.mid_joints)
     rest_tips = hand.tip_positions(rest_q)
     palm = np.asarray(hand.hand.palm_center, dtype=np.float64)
     reach = float(np.linalg.norm(palm - rest_tips.mean(axis=0)))
-    palm_target = targets.mean(axis=0) + reach * palm_direction(cloud, contacts, outward)
+    directions = palm_directions(cloud, contacts, outward, obstacles)
     if heat is not None and len(heat):
         h = np.asarray(heat, dtype=np.float64)
         span = h.max() - h.min()
@@ -109,10 +131,13 @@ def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outwar
     rest_centres = hand.sphere_centres(rest_q)[palm_spheres]
     radii = hand.spheres.radius[palm_spheres]
     names = hand.finger_names
-    orders = list(itertools.permutations(range(len(names)), k))
-    dst = np.vstack([targets, palm_target])
+    orders = list(itertools.permutations(range(len(names)), k)) * len(directions)
+    per_direction = len(orders) // len(directions)
     src = np.concatenate([rest_tips[np.array(orders)], np.broadcast_to(palm, (len(orders), 1, 3))], axis=1)
-    poses = kabsch_batch(src, dst)
+    poses = np.concatenate([kabsch_batch(src[:per_direction], np.vstack([targets, targets.mean(axis=0) + reach * d]))
+                            for d in directions])
+    dst = np.concatenate([np.broadcast_to(np.vstack([targets, targets.mean(axis=0) + reach * d]),
+                                          (per_direction, k + 1, 3)) for d in directions])
     moved = np.einsum("cij,cmj->cmi", poses[:, :3, :3], src) + poses[:, None, :3, 3]
     rms = np.sqrt(np.mean(np.sum((moved - dst) ** 2, axis=2), axis=1))
     rot, trans = poses[:, :3, :3], poses[:, :3, 3]
@@ -138,6 +163,12 @@ def candidates(hand: GraspHand, cloud: ObjectCloud, contacts: np.ndarray, outwar
         placed = np.einsum("cij,mj->cmi", rot, rest_centres) + trans[:, None]
         _, _, sd = cloud.query(placed.reshape(-1, 3))
         score -= np.max(np.maximum(radii[None] - sd.reshape(len(orders), -1), 0.0), axis=1) / 0.005
+    if obstacles is not None:
+        every = hand.sphere_centres(rest_q)
+        placed = np.einsum("cij,mj->cmi", rot, every) + trans[:, None]
+        clear, _ = obstacles.clearance(placed.reshape(-1, 3))
+        depth = hand.spheres.radius[None] - clear.reshape(len(orders), -1)
+        score -= np.max(np.maximum(depth, 0.0), axis=1) / 0.005
     out = [Candidate(tuple(names[f] for f in order), poses[c], float(score[c])) for c, order in enumerate(orders)]
     out.sort(key=lambda c: -c.score)  # stable: equal scores keep the enumeration order
     return out[:keep]

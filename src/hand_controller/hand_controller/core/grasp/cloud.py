@@ -60,3 +60,39 @@ class ObjectCloud:
                 k = proj @ k @ proj
             self._shape[i] = k
         return self._shape[i]
+
+
+# The smallest obstacle ball [m]: the arm's collision check (hand_controller.core.arm.ik) sees the scene as an
+# octree of 1 cm cells, so a hand the refinement let nearer than that to a point would be refused there.
+MIN_BALL_M = 0.01
+
+
+class Obstacles:
+    """What the hand must keep clear of besides the object — its support and its neighbours — as a point cloud
+    (object frame, metres). Each point stands for a ball of radius ``point_radius``, by default 0.75 × the
+    cloud's typical spacing (≥ spacing / √2: on an evenly sampled plane — perception's clouds are farthest-point
+    samples — the balls leave no gap a hand sphere could slip through; a 2048-point kitchen table has ~2.5 cm
+    spacing), between :data:`MIN_BALL_M` and 3 cm."""
+
+    def __init__(self, points: np.ndarray, point_radius: float | None = None) -> None:
+        self.points = np.ascontiguousarray(np.asarray(points, dtype=np.float64).reshape(-1, 3))
+        self.tree = cKDTree(self.points)
+        if point_radius is None:
+            if len(self.points) > 1:
+                sub = self.points[:: max(1, len(self.points) // 256)]
+                d, _ = self.tree.query(sub, k=2)
+                spacing = float(np.median(d[:, 1]))
+            else:
+                spacing = 0.0
+            point_radius = float(np.clip(0.75 * spacing, MIN_BALL_M, 0.03))
+        self.point_radius = float(point_radius)
+
+    def clearance(self, x: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """For points ``x (m, 3)``: distance to the nearest obstacle ball's surface (m,) [m] (negative inside)
+        and its gradient (m, 3), the unit direction from that point towards x."""
+        h, idx = self.tree.query(x)
+        grad = np.zeros_like(x, dtype=np.float64)
+        grad[:, 2] = 1.0  # a sphere centred on an obstacle point is pushed up (away from a support)
+        safe = h > 1e-9
+        grad[safe] = (x[safe] - self.points[idx[safe]]) / h[safe, None]
+        return h - self.point_radius, grad

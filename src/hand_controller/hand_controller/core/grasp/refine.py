@@ -28,6 +28,11 @@ matrices are built with numpy each iteration from one ``computeJointJacobians`` 
 program compiled per iteration. Success is checked before each
 step: wrench residual ≤ ``residual_tol`` (0.05), every fingertip's sphere-centre distance in the hand's
 contact band, no link sphere deeper than 1 mm, joints within limits.
+
+Obstacles (the request's scene: the table the object stands on, its neighbours; :class:`Obstacles`) enter as
+more non-penetration rows of every hand sphere, palm and fingertips included, with the clearance from the
+nearest obstacle ball instead of the object's signed distance; a sphere more than 1 mm inside one fails the
+success check like one inside the object.
 """
 
 from __future__ import annotations
@@ -38,7 +43,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from contact_geometry.wrench import FrictionConeProgram, pyramid_generators, pyramid_solution, stacked_generators
-from hand_controller.core.grasp.cloud import ObjectCloud
+from hand_controller.core.grasp.cloud import ObjectCloud, Obstacles
 from hand_controller.core.grasp.model import GraspHand
 
 
@@ -87,6 +92,9 @@ class State:
     sdist: np.ndarray = field(repr=False, default=None)
     sgrad: np.ndarray = field(repr=False, default=None)  # signed-distance gradients (outward)
     generators: np.ndarray = field(repr=False, default=None)
+    scene_penetration: float = 0.0  # deepest hand sphere inside an obstacle [m] (0 = none; in ``penetration`` too)
+    odist: np.ndarray = field(repr=False, default=None)  # every sphere's clearance from the obstacles [m]
+    ograd: np.ndarray = field(repr=False, default=None)  # its gradient (unit)
 
     def success(self, cfg: RefineConfig) -> bool:
         return (self.residual <= cfg.residual_tol and self.in_band and self.penetration <= cfg.penetration_tol_m
@@ -95,11 +103,12 @@ class State:
 
 class Problem:
     """One refinement problem: hand, object, the contacts' fingers and the target wrench (unit, about the cloud's
-    centroid, torque / L)."""
+    centroid, torque / L); ``obstacles``: what every hand sphere (palm and fingers) must stay out of, with the
+    same rows as the object's non-penetration (pushed out when inside, never deeper)."""
 
     def __init__(self, hand: GraspHand, cloud: ObjectCloud, fingers: tuple[str, ...], unit_wrench: np.ndarray,
-                 friction: float, length_scale: float, cfg: RefineConfig) -> None:
-        self.hand, self.cloud, self.fingers, self.cfg = hand, cloud, fingers, cfg
+                 friction: float, length_scale: float, cfg: RefineConfig, obstacles: Obstacles | None = None) -> None:
+        self.hand, self.cloud, self.fingers, self.cfg, self.obstacles = hand, cloud, fingers, cfg, obstacles
         self.w = np.asarray(unit_wrench, dtype=np.float64)
         self.mu, self.L = float(friction), float(length_scale)
         self.program = FrictionConeProgram(facets=cfg.facets, f_min=cfg.f_min, f_max=cfg.f_max)
@@ -128,13 +137,19 @@ class Problem:
             sol = self.program.solve(rel, n, self.w * np.r_[np.ones(3), np.full(3, self.L)], self.mu, self.L)
         radii = hand.spheres.radius[self.checked]
         pen = float(np.max(np.maximum(radii - sdist[self.checked], 0.0), initial=0.0))
+        odist = ograd = None
+        scene_pen = 0.0
+        if self.obstacles is not None:
+            odist, ograd = self.obstacles.clearance(centres)
+            scene_pen = float(np.max(np.maximum(hand.spheres.radius - odist, 0.0), initial=0.0))
         lo, hi = hand.band
         joints = q[7:]
         return State(q=q, tips=tips, tip_jac=None if jac is None else jac[t], normals=n, distances=s,
                      contacts=contacts, cloud_index=idx[t], forces=sol.forces, residual=float(sol.residual),
-                     penetration=pen, in_band=bool(np.all((s >= lo - 1e-9) & (s <= hi + 1e-9))),
+                     penetration=max(pen, scene_pen), in_band=bool(np.all((s >= lo - 1e-9) & (s <= hi + 1e-9))),
                      in_limits=bool(np.all((joints >= hand.lower - 1e-9) & (joints <= hand.upper + 1e-9))),
-                     centres=centres, jac=jac, sdist=sdist, sgrad=grad, generators=gens)
+                     centres=centres, jac=jac, sdist=sdist, sgrad=grad, generators=gens,
+                     scene_penetration=scene_pen, odist=odist, ograd=ograd)
 
     # ---------------------------------------------------------------------------------------------------- step
 
@@ -163,13 +178,18 @@ class Problem:
         nj = -np.einsum("ki,kij->kj", st.sgrad[self.tip_spheres], st.tip_jac)
         rows.append(np.hstack([-nj, np.zeros((k, k * nf))]) / cfg.sigma_distance_m)
         rhs.append((self.s_target - st.distances) / cfg.sigma_distance_m)
-        # Penetration: spheres in the object get pushed out; near ones may not go in.
+        # Penetration: spheres in the object (or an obstacle) get pushed out; near ones may not go in.
         ch = self.checked
         r = hand.spheres.radius[ch]
         s = st.sdist[ch]
         near = s < r + cfg.collision_margin_m
         ch, r, s = ch[near], r[near], s[near]
         nJ = -np.einsum("mi,mij->mj", st.sgrad[ch], st.jac[ch])  # ds = gᵀ J dq = −nJ dq
+        if st.odist is not None:
+            ro = hand.spheres.radius
+            near_o = np.flatnonzero(st.odist < ro + cfg.collision_margin_m)
+            r, s = np.concatenate([r, ro[near_o]]), np.concatenate([s, st.odist[near_o]])
+            nJ = np.vstack([nJ, -np.einsum("mi,mij->mj", st.ograd[near_o], st.jac[near_o])])
         inside = s < r
         if inside.any():
             rows.append(np.hstack([nJ[inside], np.zeros((inside.sum(), k * nf))]) / cfg.sigma_penetration_m)
@@ -181,8 +201,8 @@ class Problem:
         p_mat[np.arange(nv, nx), np.arange(nv, nx)] += cfg.reg_force
         q_vec = -a_mat.T @ b_vec
         g_rows, h_rows = [], []
-        if len(ch):  # nᵀJ dq ≤ s − min(s, r)
-            g_rows.append(np.hstack([nJ, np.zeros((len(ch), k * nf))]))
+        if len(s):  # nᵀJ dq ≤ s − min(s, r)
+            g_rows.append(np.hstack([nJ, np.zeros((len(s), k * nf))]))
             h_rows.append(s - np.minimum(s, r) + cfg.slack_m)
         # Finger-finger clearance.
         pa, pb = hand.pairs[:, 0], hand.pairs[:, 1]
