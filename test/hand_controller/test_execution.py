@@ -135,6 +135,22 @@ def test_empty_object_trajectory_lifts(rizon):
     np.testing.assert_allclose(b[:3, 3] - a[:3, 3], [0.0, 0.0, rizon.config.lift_height_m], atol=2e-3)
 
 
+def test_hold_ends_with_the_object_in_the_hand(rizon):
+    """A pick-up (``hold``): the plan ends with follow, the hand still closed on the object with its efforts; the
+    goal field maps to it."""
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], torques=True)
+    held = rizon.plan(GraspExecutionRequest(**{**request.__dict__, "hold": True}), start_state(rizon))
+    assert held.phase_names == ["pre_grasp", "approach", "close", "follow"]
+    full = rizon.plan(request, start_state(rizon))
+    np.testing.assert_allclose(held.phase("follow").arm.positions, full.phase("follow").arm.positions)
+    np.testing.assert_allclose(held.phases[-1].hand.positions[-1], full.phase("close").hand.positions[-1])
+    np.testing.assert_allclose(held.phases[-1].hand.efforts[-1], 0.1)
+    goals = [ExecuteGrasp.Goal(hold=hold) for hold in (True, False)]
+    for goal in goals:
+        goal.header.frame_id = "base_link"
+    assert [execution_request_from_goal(goal).hold for goal in goals] == [True, False]
+
+
 def test_unfollowable_path_names_the_waypoint(rizon):
     request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"], shift=3.0, n=301, duration=10.0)
     with pytest.raises(ContactError) as err:
@@ -205,6 +221,28 @@ def test_pre_grasp_through_the_object_is_in_collision(rizon):
     assert err.value.code == error_code("IN_COLLISION") and "pre_grasp" in err.value.message
     far = blob + np.array([0.0, 0.0, 2.0])
     assert rizon.plan(request, start_state(rizon), object_points=far).phase_names == list(PHASES)
+    rizon.kin.set_scene(None)
+
+
+def test_approach_into_the_object_is_in_collision(rizon):
+    """A pre-shaped finger that would run into the object on the way in (and push it away before the hand closes)
+    makes the approach IN_COLLISION; the object where the fingertips end (within approach_contact_m) does not."""
+    import pinocchio as pin
+
+    request = scenario(rizon.kin, GRASP_ARM["flexiv_leap"])
+    kin, hand_q = rizon.kin, np.full(16, 0.3)
+    q = kin.configuration({}, GRASP_ARM["flexiv_leap"])
+    q[rizon._hand_iq] = rizon.preshape(hand_q)
+    pin.framesForwardKinematics(kin.model, kin.data, q)
+    tips = np.array([kin.data.oMf[kin.model.getFrameId(t)].translation for t in kin.robot.fingertips[kin.hand_group]])
+    direction = pose_to_matrix(request.palm_pose)[:3, :3] @ rizon.approach_direction(hand_q)
+    rng = np.random.default_rng(0)
+    on_the_way = tips.mean(axis=0) - 0.05 * direction + rng.normal(scale=0.004, size=(100, 3))
+    with pytest.raises(ContactError) as err:
+        rizon.plan(request, start_state(rizon), object_points=on_the_way)
+    assert err.value.code == error_code("IN_COLLISION") and "approach: waypoint" in err.value.message
+    beyond = tips.mean(axis=0) + 0.04 * direction + rng.normal(scale=0.004, size=(100, 3))  # past the tips
+    assert rizon.plan(request, start_state(rizon), object_points=beyond).phase_names == list(PHASES)
     rizon.kin.set_scene(None)
 
 

@@ -281,7 +281,7 @@ class GraphClient:
         goal = ExecuteGrasp.Goal(robot=self.config.robot, palm_pose=g.palm_pose, hand_joints=g.hand_joints,
                                  joint_torques=list(g.joint_torques), object_start_pose=plan["object"].pose,
                                  object_trajectory=traj.trajectory, time_from_start=list(traj.time_from_start),
-                                 dry_run=dry_run)
+                                 dry_run=dry_run, hold=subtask.end_action == "hold")
         goal.header = plan["object"].header
         # What the arm must not hit: every other object as perceived (its support included), and the object
         # itself on the way to the pre-grasp pose.

@@ -93,6 +93,7 @@ def execution_request_from_goal(goal: Any) -> GraspExecutionRequest:
         approach_distance_m=float(goal.approach_distance),
         retreat_distance_m=float(goal.retreat_distance),
         dry_run=bool(goal.dry_run),
+        hold=bool(goal.hold),
         frame_id=str(frame),
         object_points=clouds["object_cloud"],
         scene_points=clouds["scene_cloud"],

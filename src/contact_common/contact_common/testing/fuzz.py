@@ -1099,7 +1099,8 @@ def execute_goals(draw: Any) -> Any:
                  torques=[], object=cell["object"],
                  trajectory=[(obj_xyz + np.array([0.0, 0.0, 0.005 * (i + 1)]), obj_q) for i in range(lift)],
                  times=[0.2 * (i + 1) for i in range(lift)], traj_frame=cell["base_frame"],
-                 approach=draw(st.sampled_from([0.0, 0.05])), retreat=0.0, dry_run=True)
+                 approach=draw(st.sampled_from([0.0, 0.05])), retreat=0.0, dry_run=True,
+                 hold=draw(st.booleans()))
     n = len(hand)
 
     def many(k: int) -> list:
@@ -1143,6 +1144,7 @@ def execute_goals(draw: Any) -> Any:
     goal.time_from_start = [float(t) for t in v["times"]]
     goal.approach_distance, goal.retreat_distance = float(v["approach"]), float(v["retreat"])
     goal.dry_run = bool(v["dry_run"])
+    goal.hold = bool(v["hold"])
     return goal
 
 
@@ -1154,12 +1156,15 @@ def execute_budget(goal: Any) -> float:
 
 def execute_contract(goal: Any, result: Any) -> list[str]:
     """A success names the executor's phases, one arm and one hand trajectory per phase (each with increasing
-    times and finite positions), and ran (execution_time > 0) exactly when it was not a dry run."""
+    times and finite positions), ends with follow when the goal holds the object and with retreat otherwise, and
+    ran (execution_time > 0) exactly when it was not a dry run."""
     bad = []
     phases = list(result.phases)
     if not phases or len(result.arm_trajectories) != len(phases) or len(result.hand_trajectories) != len(phases):
         return [f"{len(phases)} phases, {len(result.arm_trajectories)} arm and {len(result.hand_trajectories)} hand "
                 "trajectories"]
+    if phases[-1] != ("follow" if goal.hold else "retreat"):
+        bad.append(f"hold {goal.hold}, but the phases end with {phases[-1]!r}")
     for name, traj in [*zip(phases, result.arm_trajectories), *zip(phases, result.hand_trajectories)]:
         times = [p.time_from_start.sec + p.time_from_start.nanosec * 1e-9 for p in traj.points]
         if any(b <= a for a, b in itertools.pairwise(times)):

@@ -21,6 +21,9 @@ Phases:
    ``arm_planning_time_s``; none found is ``IN_COLLISION``); hand: to its pre-shape (``preshape_fraction`` of
    the way from the open pose to the grasp; approach, release and retreat use it too).
 2. ``approach`` — arm: the palm on a straight line (every 5 mm / 0.05 rad) to the grasp pose; hand: pre-shape.
+   With the object's cloud, every approach configuration farther than ``approach_contact_m`` from the grasp is
+   checked against it and the scene: a pre-shaped finger that would hit the object on the way in (and push it
+   away before the hand closes) is ``IN_COLLISION``.
 3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object, or by
    ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when
    given; scaled down together where one is over its joint's effort limit) as the efforts of the last point;
@@ -32,6 +35,8 @@ Phases:
 5. ``release`` — hand: back to the pre-shape; arm: holds.
 6. ``retreat`` — arm: the palm on a straight line ``retreat_distance`` back along the approach direction; hand:
    pre-shape.
+
+With ``hold`` (a pick-up: the object stays in the hand) the plan ends with ``follow``: no release, no retreat.
 
 Approach direction: from the palm origin to the centroid of the fingertips with the fingers at the refined
 joints (where the object is), in the palm frame; the end effector's z axis when the hand has no fingertips or
@@ -105,6 +110,9 @@ class ExecutionConfig:
     # own travel and may leave one off the object. Capped by the drivers' torque limits.
     torque_squeeze_rad: float = 0.0
     arm_planning_time_s: float = 2.0            # RRT-Connect's budget for a pre-grasp move the line cannot make
+    # The approach (pre-shaped hand) is checked against the object's cloud up to this distance from the grasp [m]:
+    # the last part of the way the fingertips come to the surface they will touch.
+    approach_contact_m: float = 0.01
 
 
 @dataclass(frozen=True)
@@ -182,6 +190,7 @@ class GraspExecutionRequest:
     approach_distance_m: float = 0.0     # 0 = the default
     retreat_distance_m: float = 0.0
     dry_run: bool = False
+    hold: bool = False                   # end with follow, the object in the hand (no release, no retreat)
     frame_id: str = ""
     object_points: np.ndarray | None = None  # (N, 3) the object at its start pose, or None (not checked)
     scene_points: np.ndarray | None = None   # (M, 3) obstacles, or None (the executor's own scene)
@@ -396,6 +405,7 @@ class GraspExecutionPlanner:
                                      np.zeros((0, 3)) if scene_points is None else
                                      np.asarray(scene_points, dtype=float).reshape(-1, 3)]))
             pre_path = self._free_path("pre_grasp", q_start, q_pre, preshape, seed)
+            self._check_approach(approach)
             kin.set_scene(scene_points)
         else:
             pre_path = self._free_path("pre_grasp", q_start, q_pre, preshape, seed)
@@ -406,8 +416,9 @@ class GraspExecutionPlanner:
             follow.append(self._step("follow", i, obj @ rel, follow[-1]))
         q_end = follow[-1].copy()
         q_end[self._hand_iq] = preshape
-        retreat = self._cartesian("retreat", kin.palm_pose(follow[-1]), self._offset(kin.palm_pose(follow[-1]),
-                                                                                    -retreat_d, direction), q_end)
+        retreat = [] if request.hold else self._cartesian(
+            "retreat", kin.palm_pose(follow[-1]), self._offset(kin.palm_pose(follow[-1]), -retreat_d, direction),
+            q_end)
 
         arm = self._arm_trajectory
         hand = self._hand_trajectory
@@ -423,12 +434,15 @@ class GraspExecutionPlanner:
         a = JointTrajectoryData(a.controller, a.joint_names, a.times, a.positions, a.velocities, None,
                                 a.waypoint_indices[1:])
         phases.append(Phase("follow", a, hand([close_q], min_s=a.duration_s, hold_effort=efforts)))
+        notes = [f"grasp IK: {grasp.seeds_tried} seed(s), {grasp.position_error_m * 1e3:.3f} mm, "
+                 f"{math.degrees(grasp.orientation_error_rad):.3f} deg"]
+        if request.hold:
+            return ExecutionPlan(kin.robot.name, kin.arm_group, self.hand_controller, phases, direction,
+                                 [*notes, "hold: the object stays in the hand (no release, no retreat)"])
         h = hand([close_q, preshape])
         phases.append(self._sync(Phase("release", arm([follow[-1]], min_s=h.duration_s), h)))
         a = arm(retreat)
         phases.append(Phase("retreat", a, hand([preshape], min_s=a.duration_s)))
-        notes = [f"grasp IK: {grasp.seeds_tried} seed(s), {grasp.position_error_m * 1e3:.3f} mm, "
-                 f"{math.degrees(grasp.orientation_error_rad):.3f} deg"]
         return ExecutionPlan(kin.robot.name, kin.arm_group, self.hand_controller, phases, direction, notes)
 
     def preshape(self, hand_q: np.ndarray) -> np.ndarray:
@@ -483,6 +497,20 @@ class GraspExecutionPlanner:
             target = (sa * pin.exp6(delta * k / n)).homogeneous
             path.append(self._step(phase, k, target, path[-1]))
         return path
+
+    def _check_approach(self, approach: Sequence[np.ndarray]) -> None:
+        """The pre-shaped hand must not run into the object on its way in: every approach configuration but those
+        within ``approach_contact_m`` of the grasp is checked against the scene set now (object + obstacles)."""
+        kin, cfg = self.kin, self.config
+        end = kin.palm_pose(approach[-1])[:3, 3]
+        for k, q in enumerate(approach):
+            if np.linalg.norm(kin.palm_pose(q)[:3, 3] - end) <= cfg.approach_contact_m:
+                break
+            hits = kin.collisions(q, self_collision=False)
+            if hits:
+                raise ContactError("IN_COLLISION", f"approach: waypoint {k}: the pre-shaped hand runs into the "
+                                   f"object or the scene {np.linalg.norm(kin.palm_pose(q)[:3, 3] - end) * 1e3:.0f} "
+                                   f"mm before the grasp: {', '.join(map(str, hits[:4]))}")
 
     def _free_path(self, phase: str, qa: np.ndarray, qb: np.ndarray, hand: np.ndarray, seed: int
                    ) -> list[np.ndarray]:
