@@ -25,6 +25,7 @@ from hand_controller.core.arm.execution import (
 from hand_controller.core.arm.ik import ArmKinematics
 from hand_controller.core.trajectory import validate_trajectory
 from hand_controller.messages import (
+    driver_trajectories,
     execution_request_from_goal,
     fill_execution_result,
     joint_trajectory_from_message,
@@ -149,6 +150,17 @@ def test_hold_ends_with_the_object_in_the_hand(rizon):
     for goal in goals:
         goal.header.frame_id = "base_link"
     assert [execution_request_from_goal(goal).hold for goal in goals] == [True, False]
+
+
+def test_the_hand_holding_its_grasp_gets_no_new_driver_goal(rizon):
+    """follow: only the arm's trajectory goes to the drivers (the hand keeps the close goal's target; a new goal
+    there fails the start check of a finger the object stopped short); every other phase sends both."""
+    plan = rizon.plan(scenario(rizon.kin, GRASP_ARM["flexiv_leap"], torques=True), start_state(rizon))
+    sent = {phase.name: [t.controller for t in driver_trajectories(phase)] for phase in plan.phases}
+    assert sent.pop("follow") == ["arm_controller"]
+    assert all(v == ["arm_controller", "hand_controller"] for v in sent.values()), sent
+    np.testing.assert_allclose(plan.phase("follow").hand.positions, plan.phase("close").hand.positions[-1:]
+                               .repeat(len(plan.phase("follow").hand.positions), axis=0))
 
 
 def test_unfollowable_path_names_the_waypoint(rizon):

@@ -77,7 +77,7 @@ class GraphClientConfig:
     seed: int = 0
     sim_namespace: str = "sim"  # where get_object_states is; empty = no simulator (check by perception)
     motion_horizon_m: float = 0.05  # predict contacts for the motion of the trajectory's first this-many metres
-    num_samples: int = 5
+    num_samples: int = 10  # proposals asked for; refined best first until one the arm can take (most fail)
     max_contacts: int = 4
     goal_tolerance_m: float = 0.02
     goal_tolerance_rad: float = 0.1745  # 10 degrees

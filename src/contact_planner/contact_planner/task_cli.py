@@ -91,6 +91,7 @@ class Graph:
 def run_goal(args: argparse.Namespace, deadline: float, graph: Graph | None) -> tuple[int, dict]:
     import rclpy
     from rclpy.action import ActionClient
+    from rclpy.executors import SingleThreadedExecutor
     from rich.progress import Progress
 
     from contact_common.errors import code_name
@@ -98,7 +99,12 @@ def run_goal(args: argparse.Namespace, deadline: float, graph: Graph | None) -> 
 
     rclpy.init()
     node = rclpy.create_node(f"contact_task_{os.getpid()}")
-    spin = threading.Thread(target=rclpy.spin, args=(node,), daemon=True)
+    # An executor of this call's own, shut down and joined at the end: bench/e2e.py calls this again and again in
+    # one process, and with rclpy's global executor (shared with the previous call's spin thread, which may not
+    # have ended yet) one such goal ran in the runner while its answer never reached this side.
+    executor = SingleThreadedExecutor()
+    executor.add_node(node)
+    spin = threading.Thread(target=executor.spin, daemon=True)
     spin.start()
     try:
         client = ActionClient(node, ExecuteTask, "execute_task")
@@ -115,7 +121,9 @@ def run_goal(args: argparse.Namespace, deadline: float, graph: Graph | None) -> 
                 bar.update(task, completed=msg.feedback.progress, description=msg.feedback.stage)
 
             handle = _wait(client.send_goal_async(goal, feedback_callback=feedback), deadline)
-            if handle is None or not handle.accepted:
+            if handle is None:
+                return 3, {"success": False, "message": "execute_task did not answer the goal within the timeout"}
+            if not handle.accepted:
                 return 3, {"success": False, "message": "execute_task refused the goal (is another task running?)"}
             result = _wait(handle.get_result_async(), deadline)
             if result is None:
@@ -128,6 +136,8 @@ def run_goal(args: argparse.Namespace, deadline: float, graph: Graph | None) -> 
                "stages": dict(zip(r.stages, (round(t, 3) for t in r.stage_times)))}
         return (0 if r.success else 1), out
     finally:
+        executor.shutdown()
+        spin.join(timeout=5.0)
         node.destroy_node()
         rclpy.shutdown()
 

@@ -111,6 +111,18 @@ def seconds_to_duration(t: float) -> Duration:
 ARM_GOAL_TOLERANCE_RAD = 0.02  # goal position tolerance of the arm in pre_grasp, approach, release, retreat
 
 
+def driver_trajectories(phase: Phase) -> list[JointTrajectoryData]:
+    """The trajectories of a phase that go to the drivers: the arm's and the hand's, except a hand that only holds
+    its grasp in a grasping phase (follow: one constant target, where the close phase ended). The hand's driver
+    keeps the close goal's last target; a new goal to the same target would fail its start check wherever the
+    object stopped a finger short of it (the mean velocity from where the finger is to the first point within the
+    start delay is over the joint's limit), and the hand would let go."""
+    hand = phase.hand
+    if hand is None or (phase.name == "follow" and bool(np.all(np.ptp(hand.positions, axis=0) < 1e-9))):
+        return [phase.arm]
+    return [phase.arm, hand]
+
+
 def follow_joint_trajectory_goal(phase: Phase, traj: JointTrajectoryData, *, time_offset_s: float = 0.0,
                                  with_efforts: bool = True) -> Any:
     """The ``FollowJointTrajectory`` goal of one controller's trajectory in a phase (the trajectory as

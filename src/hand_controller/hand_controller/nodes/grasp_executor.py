@@ -19,6 +19,7 @@ from contact_interfaces.action import ExecuteGrasp
 from hand_controller.core.arm.execution import ExecutionConfig, GraspExecutionPlanner
 from hand_controller.core.arm.ik import ArmKinematics
 from hand_controller.messages import (
+    driver_trajectories,
     execution_request_from_goal,
     fill_execution_result,
     follow_joint_trajectory_goal,
@@ -103,7 +104,7 @@ class GraspExecutorNode(Node):
 
     async def _run_phase(self, phase: Any, handle: Any) -> None:
         sent = []
-        for traj in (t for t in (phase.arm, phase.hand) if t is not None):
+        for traj in driver_trajectories(phase):
             client = self.fjt_clients[traj.controller]
             if not client.server_is_ready():
                 raise ContactError("EXECUTION_FAILED", f"{phase.name}: no driver serves {traj.controller}")
