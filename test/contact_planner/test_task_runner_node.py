@@ -53,6 +53,14 @@ def test_a_task_runs_through_every_stage_and_writes_its_run(ros, launch, tmp_pat
     assert summary["stages"][-1]["detail"]["distance_m"] < 0.02  # the ground truth reached the goal
     page = (run / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 5  # timeline, clouds, trajectory, heatmap, grasp
+    from contact_planner.run_requests import load_requests
+
+    calls = load_requests(run)  # every stage's request, for replaying it offline
+    assert [c.service for c in calls] == ["get_object_states", "segment_objects", "decompose_task",
+                                          "plan_object_trajectory", "predict_contacts", "refine_grasp",
+                                          "execute_grasp", "get_object_states"]  # the proposal's dry run is not
+    executed = [c for c in calls if c.service == "execute_grasp"]
+    assert len(executed) == 1 and not executed[0].request.dry_run and executed[0].response.success
 
 
 def test_a_dry_run_moves_nothing_and_checks_nothing(ros, launch, tmp_path):

@@ -62,6 +62,7 @@ from contact_interfaces.srv import (
 )
 from contact_planner.core.report import View
 from contact_planner.core.runner import StageFailure
+from contact_planner.run_requests import Call
 
 RETRY_S = 0.5  # pause between two asks of a service that is not ready yet
 HANDS = {"flexiv_leap": "leap_hand", "flexiv_allegro": "allegro_hand", "movo": "kg3_gripper"}
@@ -134,6 +135,8 @@ class GraphClient:
             self._clients["get_object_states"] = node.create_client(GetObjectStates, f"/{sim}/get_object_states",
                                                                     callback_group=group)
         self._execute = ActionClient(node, ExecuteGrasp, "execute_grasp", callback_group=group)
+        # Every call of the current run (from remember_start): its run folder keeps them (run_requests).
+        self.calls: list[Call] = []
         self._start_truth: dict[str, np.ndarray] | None = None  # ground truth before the task (remember_start)
         # Static transforms (parent, child) -> 4x4: the simulator's ground truth is in its world frame.
         self._static: dict[tuple[str, str], np.ndarray] = {}
@@ -155,7 +158,11 @@ class GraphClient:
             raise StageFailure("NOT_READY", f"service {client.srv_name} is not available (is its node running?)")
         while True:
             left = max(0.1, deadline - time.monotonic())
+            call = Call(name, request)
+            self.calls.append(call)
+            t0 = time.monotonic()
             response = _wait(client.call_async(request), left, f"service {client.srv_name}")
+            call.response, call.duration_s = response, time.monotonic() - t0
             if not (retry_not_ready and code_name(response.error_code) == "NOT_READY"
                     and deadline - time.monotonic() > RETRY_S):
                 return _checked(response, name)
@@ -298,11 +305,15 @@ class GraphClient:
         if not handle.accepted:
             raise StageFailure("EXECUTION_FAILED", "execute_grasp refused the goal")
         left = max(0.1, timeout_s - (time.monotonic() - t0))
+        call = Call("execute_grasp", goal)
+        if not dry_run:  # the dry runs of the proposals are not kept: their refine calls are
+            self.calls.append(call)
         try:
             result = _wait(handle.get_result_async(), left, "action execute_grasp").result
         except TimeoutError:
             handle.cancel_goal_async()
             raise
+        call.response, call.duration_s = result, time.monotonic() - t0
         return _checked(result, "execute_grasp")
 
     def check(self, subtask: Any, objects: Any, plan: Any, timeout_s: float) -> Any:
@@ -341,7 +352,8 @@ class GraphClient:
     def remember_start(self, timeout_s: float = 15.0) -> None:
         """Record the simulator's ground-truth poses before anything moves (for :meth:`check`); when no simulator
         answers (a real cell, or one still starting), this task's :meth:`check` falls back to perception — the
-        next task asks again."""
+        next task asks again. A new run's calls start here."""
+        self.calls = []
         self._start_truth = None
         if "get_object_states" not in self._clients:
             return

@@ -29,6 +29,7 @@ from contact_planner.core.report import write_run
 from contact_planner.core.runner import StageBudgets, TaskRunner
 from contact_planner.graph_client import GraphClient, GraphClientConfig
 from contact_planner.nodes.task_runner_interface import INTERFACE
+from contact_planner.run_requests import save_requests
 
 
 class TaskRunnerNode(Node):
@@ -82,6 +83,7 @@ class TaskRunnerNode(Node):
             finally:
                 self._stop(recorder)
             write_run(run_dir, report.to_dict(), report.views)
+            save_requests(run_dir / "requests", client.calls)
         result.success, result.message, result.run_dir = report.success, report.message, str(run_dir)
         result.error_code = error_code(report.error_code)
         result.failed_stage, result.subtasks = report.failed_stage, list(report.raw_subtasks)
