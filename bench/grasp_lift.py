@@ -32,12 +32,6 @@ from sim_bridge.core.world import SimWorld, WorldSpec
 from sim_bridge.testing import grasp_lift as gl
 
 
-def samples(traj, dt: float):
-    for t in np.arange(0.0, traj.duration_s + dt, dt):
-        yield dict(zip(traj.joint_names, (np.interp(t, traj.times, traj.positions[:, j])
-                                          for j in range(len(traj.joint_names))), strict=True))
-
-
 def trial(size, seed: int, args, planner: GraspExecutionPlanner, tmp: str) -> dict:
     rng = np.random.default_rng(seed)
     out: dict = {"size_m": list(size), "seed": seed}
@@ -70,13 +64,8 @@ def trial(size, seed: int, args, planner: GraspExecutionPlanner, tmp: str) -> di
         out["yaw_deg"] = yaw
         dt, z0 = world.timestep_s, c0[2, 3]
         for phase in plan.phases:
-            arm = list(samples(phase.arm, dt))
-            hand = list(samples(phase.hand, dt)) if phase.hand else []
             rise = []
-            for i in range(max(len(arm), len(hand))):
-                cmd = dict(arm[min(i, len(arm) - 1)])
-                if hand:
-                    cmd.update(hand[min(i, len(hand) - 1)])
+            for i, cmd in enumerate(gl.phase_commands(phase, dt)):
                 world.command(cmd)
                 world.step()
                 if phase.name == "follow" and i % 12 == 0:

@@ -393,3 +393,9 @@ def test_close_target_along_the_grasp_torques(rizon):
     expected = planner.squeezed(q, planner.preshape(q), np.full(len(names), 0.1))
     assert plan.phase("close").hand.positions[-1] == pytest.approx(expected)
     assert plan.phase("follow").hand.positions[0] == pytest.approx(expected)
+    # On the way the hand passes through the refined joints (every fingertip at its contact at once), also when
+    # they are not on the line from the pre-shape to the close target.
+    plan = planner.plan(GraspExecutionRequest(**{**request.__dict__, "joint_torques": tau}), start_state(rizon))
+    close = plan.phase("close").hand.positions
+    assert close[-1] == pytest.approx(planner.squeezed(q, planner.preshape(q), tau))
+    assert np.abs(close - q).max(axis=1).min() < 1e-9

@@ -1,5 +1,6 @@
 """Test and benchmark fixture: the grasp-and-lift scenario of a box free on the table (bench/grasp_lift.py and
-test/integration/test_sim_grasp_lift.py share it; no node uses it).
+test/hand_controller/test_sim_grasp_lift.py share it; no node uses it), and :func:`phase_commands`, an execution
+plan as per-step joint targets (bench/replay_grasp.py too).
 
 Frames: the *box frame* is at the box centre with the world's axes (the sim's box model frame is at its bottom
 face: :func:`centre_offset`); the box cloud, the contacts and the target wrench are in it (refine_grasp answers
@@ -21,6 +22,7 @@ from hand_controller.core.arm.execution import (
     ExecutionPlan,
     GraspExecutionPlanner,
     GraspExecutionRequest,
+    Phase,
     matrix_to_pose,
 )
 
@@ -135,3 +137,16 @@ def pose_error(T: np.ndarray, goal_pose: np.ndarray) -> tuple[float, float]:
 
 def tilt_deg(T: np.ndarray) -> float:
     return math.degrees(math.acos(min(1.0, max(-1.0, float(T[2, 2])))))
+
+
+def phase_commands(phase: Phase, dt: float) -> list[dict[str, float]]:
+    """A phase's arm and hand trajectories sampled every ``dt`` [s] (linear between their points) as joint
+    position targets, one dict per physics step: what the sim's drivers command, step by step."""
+    trajectories = [t for t in (phase.arm, phase.hand) if t is not None]
+    times = np.arange(0.0, max(t.duration_s for t in trajectories) + dt, dt)
+    out = [dict() for _ in times]
+    for t in trajectories:
+        for j, name in enumerate(t.joint_names):
+            for step, value in zip(out, np.interp(times, t.times, t.positions[:, j]), strict=True):
+                step[name] = float(value)
+    return out

@@ -24,8 +24,10 @@ Phases:
    With the object's cloud, every approach configuration farther than ``approach_contact_m`` from the grasp is
    checked against it and the scene: a pre-shaped finger that would hit the object on the way in (and push it
    away before the hand closes) is ``IN_COLLISION``.
-3. ``close`` — hand: to the refined joint positions (moved on by ``squeeze_rad`` towards the object, or by
-   ``torque_squeeze_rad`` along the grasp torques when they are given), the torques (``joint_torques``, when
+3. ``close`` — hand: through the refined joint positions (where every fingertip comes to its contact at the
+   same time: a finger that arrives first pushes the object round before the others hold it) on to the close
+   target (``squeeze_rad`` beyond them towards the object, or ``torque_squeeze_rad`` along the grasp torques
+   when they are given), the torques (``joint_torques``, when
    given; scaled down together where one is over its joint's effort limit) as the efforts of the last point;
    arm: holds.
 4. ``follow`` — arm: IK of ``T_object(t) · T_object(start)⁻¹ · T_palm`` (the grasp held fixed relative to the
@@ -428,7 +430,7 @@ class GraspExecutionPlanner:
         phases[-1] = self._sync(phases[-1])
         a = arm(approach)
         phases.append(Phase("approach", a, hand([preshape], min_s=a.duration_s)))
-        h = hand([preshape, close_q], final_effort=efforts)
+        h = hand([preshape, hand_q, close_q], final_effort=efforts)
         phases.append(self._sync(Phase("close", arm([grasp.q], min_s=h.duration_s), h)))
         a = arm(follow, min_s=planned_s, waypoints=True)
         a = JointTrajectoryData(a.controller, a.joint_names, a.times, a.positions, a.velocities, None,
