@@ -66,8 +66,12 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--out", type=Path, default=None, help="the plot (default: RUN/grasp_replay.png)")
     args = ap.parse_args(argv)
 
-    summary = json.loads((args.run / "summary.json").read_text())
-    executed = [c for c in load_requests(args.run) if c.service == "execute_grasp"]
+    try:
+        summary = json.loads((args.run / "summary.json").read_text())
+        executed = [c for c in load_requests(args.run) if c.service == "execute_grasp"]
+    except FileNotFoundError as exc:
+        print(f"{args.run}: not a run folder that kept its requests ({exc.filename} is missing)", file=sys.stderr)
+        return 2
     if not executed:
         print(f"{args.run}: the run executed no grasp (it ended at {summary.get('failed_stage') or 'no stage'})",
               file=sys.stderr)
