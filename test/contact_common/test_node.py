@@ -141,3 +141,47 @@ def test_the_module_imports_without_rclpy():
 
     code = "import sys, contact_common.node; raise SystemExit('rclpy' in sys.modules)"
     assert subprocess.run([sys.executable, "-c", code], timeout=60).returncode == 0
+
+
+HUNG_TEARDOWN = """
+import sys, time
+from rclpy.node import Node
+from contact_common.node import NodeInterface, run_node
+
+class Hangs(Node):
+    def __init__(self):
+        super().__init__("hangs_on_destroy")
+        print("up", flush=True)
+
+    def destroy_node(self):  # a middleware teardown that never returns
+        time.sleep(60)
+
+sys.exit(run_node(Hangs, NodeInterface(package="contact_common", executable="x", node_name="hangs_on_destroy",
+                                       summary="test"), ["x"]))
+"""
+
+
+def test_a_teardown_that_hangs_still_ends_the_process_after_a_stop(tmp_path):
+    """SIGINT, then a destroy_node that never returns: the process exits 0 within TEARDOWN_S (not SIGKILLed by
+    contact_launch after its SIGINT and SIGTERM graces) and names the step it hung in."""
+    import signal
+    import subprocess
+    import time
+
+    from contact_common.node import TEARDOWN_S
+
+    proc = subprocess.Popen([sys.executable, "-c", HUNG_TEARDOWN], stdout=subprocess.PIPE, stderr=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == "up"
+        time.sleep(0.5)
+        t0 = time.monotonic()
+        proc.send_signal(signal.SIGINT)
+        code = proc.wait(timeout=30)
+        elapsed = time.monotonic() - t0
+    finally:
+        proc.kill()
+    err = proc.stderr.read()
+    assert code == 0, err
+    assert "teardown hung for" in err and "destroy_node" in err
+    assert TEARDOWN_S - 0.5 <= elapsed <= TEARDOWN_S + 10.0  # the deadline, plus the executor's own stop

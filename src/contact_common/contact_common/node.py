@@ -36,6 +36,11 @@ from contact_common.errors import ContactError, fill_error, fill_ok
 EXIT_OK = 0
 EXIT_START_FAILED = 2  # bad parameters, missing model, unusable configuration
 EXIT_CRASHED = 3  # an exception escaped while running
+# The middleware's part of a stopping node's teardown (destroy_node, rclpy.shutdown) gets this long before the
+# process exits anyway: one that hung (seen once on a loaded machine: a talker took SIGINT, ignored the SIGTERM
+# that the handler here takes as a second stop request, and was SIGKILLed by contact_launch) must not turn an
+# orderly stop into a killed node. The node's own close() (a recorder writing its queue) is not limited here.
+TEARDOWN_S = 3.0
 
 
 class NodeStartError(RuntimeError):
@@ -311,6 +316,26 @@ def report_started() -> None:
         pass  # not a pipe of ours (a stale variable): nothing to tell
 
 
+class _TeardownDeadline:
+    """Exits the process with ``code`` (the node was stopping: its own resources are closed) when the middleware's
+    teardown has not ended within ``seconds``, after one line naming the step it hung in."""
+
+    def __init__(self, name: str, code: int, seconds: float = TEARDOWN_S):
+        self.step = "destroy_node"
+        self._ended = threading.Event()
+        self._name, self._code = name, code
+        threading.Thread(target=self._watch, args=(seconds,), name=f"{name}-teardown", daemon=True).start()
+
+    def _watch(self, seconds: float) -> None:
+        if not self._ended.wait(seconds):
+            print(f"[{self._name}] teardown hung for {seconds:g} s in {self.step}: exiting without it",
+                  file=sys.stderr, flush=True)
+            os._exit(self._code)
+
+    def done(self) -> None:
+        self._ended.set()
+
+
 def run_node(
     factory: Callable[[], Any],
     interface: NodeInterface,
@@ -377,14 +402,20 @@ def run_node(
         if executor is not None:
             executor.shutdown(timeout_sec=2.0)
         if spin_thread is not None:
-            spin_thread.join(timeout=5.0)
+            spin_thread.join(timeout=2.0)
+            if spin_thread.is_alive():
+                print(f"[{interface.node_name}] the executor did not stop within 4 s", file=sys.stderr, flush=True)
         if node is not None:
             close = getattr(node, "close", None)
             if callable(close):
                 close()
+        deadline = _TeardownDeadline(interface.node_name, EXIT_CRASHED if crashed else EXIT_OK)
+        if node is not None:
             node.destroy_node()
         if rclpy.ok():
+            deadline.step = "rclpy.shutdown"
             rclpy.shutdown()
+        deadline.done()
         for s, h in previous.items():
             signal.signal(s, h)
     if crashed:
