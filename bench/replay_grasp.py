@@ -27,10 +27,13 @@ from pathlib import Path
 
 import numpy as np
 
+from contact_common.conversions import pose_to_matrix
+from contact_geometry.rotations import matrix_to_quaternion, rotation_angle
+from contact_planner.graph_client import perceived_after_motion
 from contact_planner.run_requests import load_requests
 from hand_controller.core.arm.execution import ExecutionConfig, GraspExecutionPlanner
 from hand_controller.core.arm.ik import ArmKinematics
-from hand_controller.messages import execution_request_from_goal, pose_message_to_array
+from hand_controller.messages import execution_request_from_goal
 from sim_bridge.core.world import SimWorld, WorldSpec
 from sim_bridge.testing.grasp_lift import phase_commands
 
@@ -39,17 +42,8 @@ PRESHAPE = 0.7
 TORQUE_SQUEEZE_RAD = 0.08
 
 
-def pose_message_to_matrix(pose) -> np.ndarray:
-    from scipy.spatial.transform import Rotation
-
-    v = pose_message_to_array(pose)
-    out = np.eye(4)
-    out[:3, :3], out[:3, 3] = Rotation.from_quat(v[3:]).as_matrix(), v[:3]
-    return out
-
-
 def turn_deg(a: np.ndarray, b: np.ndarray) -> float:
-    return math.degrees(math.acos(min(1.0, max(-1.0, (float(np.trace(a[:3, :3].T @ b[:3, :3])) - 1.0) / 2.0))))
+    return math.degrees(float(rotation_angle(matrix_to_quaternion(a), matrix_to_quaternion(b))))
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -137,13 +131,11 @@ def replay(args: argparse.Namespace, world: SimWorld, goal, label: str, robot: s
                               "touching": sorted(forces)}
         print(f"{phase.name:<9} rise {rise * 100:6.1f} cm  slip {slip * 100:5.1f} cm  turn {turn:5.1f} deg  "
               f"touching {', '.join(f'{n} {f:.1f} N' for n, f in sorted(forces.items())) or 'nothing'}", flush=True)
-    # As the task runner's check: the body's motion, taken into the robot's frame, applied to the perceived start
-    # pose, against the planned end pose.
+    # As the task runner's check: the perceived start pose moved with the body, against the planned end pose.
     if goal.object_trajectory.poses:
-        base = np.linalg.inv(world.T_world_base)
-        moved = base @ world.scene.get_pose(label) @ np.linalg.inv(start) @ world.T_world_base
-        final = moved @ pose_message_to_matrix(goal.object_start_pose)
-        want = pose_message_to_matrix(goal.object_trajectory.poses[-1])
+        final = perceived_after_motion(world.T_world_base, start, world.scene.get_pose(label),
+                                       pose_to_matrix(goal.object_start_pose))
+        want = pose_to_matrix(goal.object_trajectory.poses[-1])
         end = {"goal_error_m": round(float(np.linalg.norm(final[:3, 3] - want[:3, 3])), 4),
                "goal_error_deg": round(turn_deg(final, want), 1)}
         print(f"end: {end['goal_error_m'] * 100:.1f} cm / {end['goal_error_deg']:.1f} deg from the planned pose")

@@ -107,6 +107,16 @@ def _other_points(objects: Any, obj: Any) -> np.ndarray:
     return np.concatenate(others) if others else np.zeros((0, 3), np.float32)
 
 
+def perceived_after_motion(world_robot: np.ndarray, truth_start: np.ndarray, truth_now: np.ndarray,
+                           perceived_start: np.ndarray) -> np.ndarray:
+    """The perceived object pose (robot frame, 4x4) after the simulator's body moved from ``truth_start`` to
+    ``truth_now`` (world frame): the body's motion, taken into the robot's frame (``world_robot``: the robot base
+    in the world), applied to the pose perceived at the start (the perceived frame sits at an offset from the
+    body's that the object carries along)."""
+    moved = invert_transform(world_robot) @ truth_now @ invert_transform(truth_start) @ world_robot
+    return moved @ perceived_start
+
+
 def _checked(response: Any, what: str) -> Any:
     if not response.success:
         raise StageFailure(code_name(response.error_code), f"{what}: {response.message}")
@@ -333,8 +343,7 @@ class GraphClient:
                                                 "ground truth cannot be put in the robot's frame")
             reached = pose_to_matrix(state)
             start_truth = self._start_truth.get(plan["object"].label, reached)
-            moved = invert_transform(world_robot) @ reached @ invert_transform(start_truth) @ world_robot
-            final = moved @ pose_to_matrix(plan["object"].pose)
+            final = perceived_after_motion(world_robot, start_truth, reached, pose_to_matrix(plan["object"].pose))
         else:
             again = self._call("segment_objects", SegmentObjects.Request(prompts=[plan["object"].label]), timeout_s)
             if not again.objects.objects:

@@ -416,11 +416,6 @@ class GraspExecutionPlanner:
         follow = [grasp.q]  # the follow phase starts where the close phase ended; then one point per object pose
         for i, obj in enumerate(objects):
             follow.append(self._step("follow", i, obj @ rel, follow[-1]))
-        q_end = follow[-1].copy()
-        q_end[self._hand_iq] = preshape
-        retreat = [] if request.hold else self._cartesian(
-            "retreat", kin.palm_pose(follow[-1]), self._offset(kin.palm_pose(follow[-1]), -retreat_d, direction),
-            q_end)
 
         arm = self._arm_trajectory
         hand = self._hand_trajectory
@@ -443,7 +438,10 @@ class GraspExecutionPlanner:
                                  [*notes, "hold: the object stays in the hand (no release, no retreat)"])
         h = hand([close_q, preshape])
         phases.append(self._sync(Phase("release", arm([follow[-1]], min_s=h.duration_s), h)))
-        a = arm(retreat)
+        q_end = follow[-1].copy()
+        q_end[self._hand_iq] = preshape
+        held = kin.palm_pose(follow[-1])
+        a = arm(self._cartesian("retreat", held, self._offset(held, -retreat_d, direction), q_end))
         phases.append(Phase("retreat", a, hand([preshape], min_s=a.duration_s)))
         return ExecutionPlan(kin.robot.name, kin.arm_group, self.hand_controller, phases, direction, notes)
 
@@ -506,13 +504,14 @@ class GraspExecutionPlanner:
         kin, cfg = self.kin, self.config
         end = kin.palm_pose(approach[-1])[:3, 3]
         for k, q in enumerate(approach):
-            if np.linalg.norm(kin.palm_pose(q)[:3, 3] - end) <= cfg.approach_contact_m:
+            left = float(np.linalg.norm(kin.palm_pose(q)[:3, 3] - end))
+            if left <= cfg.approach_contact_m:
                 break
             hits = kin.collisions(q, self_collision=False)
             if hits:
                 raise ContactError("IN_COLLISION", f"approach: waypoint {k}: the pre-shaped hand runs into the "
-                                   f"object or the scene {np.linalg.norm(kin.palm_pose(q)[:3, 3] - end) * 1e3:.0f} "
-                                   f"mm before the grasp: {', '.join(map(str, hits[:4]))}")
+                                   f"object or the scene {left * 1e3:.0f} mm before the grasp: "
+                                   f"{', '.join(map(str, hits[:4]))}")
 
     def _free_path(self, phase: str, qa: np.ndarray, qb: np.ndarray, hand: np.ndarray, seed: int
                    ) -> list[np.ndarray]:
