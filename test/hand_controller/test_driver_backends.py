@@ -248,14 +248,15 @@ def wait_until(predicate, timeout=5.0, what="condition"):
         time.sleep(0.002)
 
 
-def read_fails(backend) -> bool:
+def read_error(backend) -> str:
+    """The message of the HandBusError a read raises now, '' when it succeeds."""
     from hand_controller.drivers.dynamixel_hand import HandBusError
 
     try:
         backend.read()
-    except HandBusError:
-        return True
-    return False
+    except HandBusError as exc:
+        return str(exc)
+    return ""
 
 
 def test_leap_read_is_served_by_the_poll_thread(leap):
@@ -323,8 +324,11 @@ def test_leap_silent_bus_latches_until_recover_reconnects(leap):
 
     bus, backend = leap
     bus.disconnect("silent")
-    # The poll thread's bus timeout latches the disconnect (a read may fail earlier, as stale).
-    wait_until(lambda: read_fails(backend) and not backend.hand.connected, what="the timeout to latch")
+    # The poll thread's bus timeout latches the disconnect. A read may fail earlier, as stale, and on a loaded
+    # machine also between the hand marking itself disconnected and the poll thread latching its error: wait for
+    # the latched error itself.
+    wait_until(lambda: "no status packet" in read_error(backend), what="the timeout to latch")
+    assert not backend.hand.connected
     with pytest.raises(HandBusError, match=f"{bus.port_name}.*no status packet"):
         backend.read()
     with pytest.raises(HandBusError, match="no status packet"):  # the latched error, not a new one
@@ -351,7 +355,7 @@ def test_leap_corruption_retried_or_latched_without_reconnect(leap):
     wait_until(lambda: backend.polls > polls + 3, what="polls after one corrupted reply")
     backend.read()  # retried: no error
     bus.corrupt_next(10**9)
-    wait_until(lambda: read_fails(backend), what="persistent corruption to latch")
+    wait_until(lambda: "corrupted status packet" in read_error(backend), what="persistent corruption to latch")
     with bus._lock:
         bus._corrupt = 0  # EmulatedBus has no public "stop corrupting"
     with pytest.raises(HandBusError, match="corrupted status packet"):
