@@ -7,9 +7,9 @@ physics:
 table:
   size_m: [0.9, 1.4]
   height_m: 0.75
-view:
-  eye: [-0.9, 0.0, 1.6]
-  target: [0.0, -0.05, 0.75]
+view:                     # above the table's robot end, clear of the arm at its start pose (test_scenes)
+  eye: [-0.35, 0.0, 1.85]
+  target: [0.1, -0.05, 0.75]
 objects:
   - name: towel
     type: cloth

@@ -9,9 +9,9 @@ physics:
 table:
   size_m: [0.8, 1.6]
   height_m: 0.75
-view:
-  eye: [-2.0, -0.45, 1.9]
-  target: [0.05, -0.4, 0.75]
+view:                     # behind the robot, to its right: the microwave's and fridge's fronts, clear of the arm (test_scenes)
+  eye: [-1.2, -1.1, 1.9]
+  target: [0.1, -0.3, 0.75]
   fov_deg: 62
 objects:
   - name: microwave          # links: body, door (joint door_hinge, 0..110 deg), handle

@@ -9,9 +9,9 @@ physics:
 table:
   size_m: [0.8, 1.2]
   height_m: 0.75
-view:
-  eye: [-0.75, 0.0, 1.3]
-  target: [0.05, 0.0, 0.75]
+view:                     # above the table's robot end, clear of the arm at its start pose (test_scenes)
+  eye: [-0.35, 0.0, 1.75]
+  target: [0.15, 0.0, 0.75]
 random_objects:
   count: 5
   region_center_xy: [0.0, 0.0]

@@ -101,6 +101,41 @@ def test_segmentation_table_covers_every_visible_body_and_link(name, client, cac
         assert door.sum() > 20 and not np.any(door & scene.mask(frame.segmentation, "fridge"))
 
 
+# The robot each scene is set for (the tasks' documented combinations); the camera must see past it.
+ROBOT_SCENES = [("flexiv_leap", name) for name in SCENES] + [("movo", "rope"), ("movo", "cloth"), ("movo", "tabletop")]
+
+
+@pytest.mark.parametrize(("robot", "name"), ROBOT_SCENES)
+def test_the_scene_view_sees_every_object_past_the_robot_at_its_start_pose(robot, name):
+    # Perception runs with the arm at its start pose: a view from behind it saw the tabletop through the arm (30-60 %
+    # of the objects' pixels hidden, at least one object entirely in every seed), and perception then worked on
+    # slivers. Each object's pixels with the robot in place, against the same view with the robot moved away.
+    from sim_bridge.core.world import SimWorld, WorldSpec
+
+    world = SimWorld(WorldSpec(robot=robot, scene=name, seed=3))
+    try:
+        view = world.scene.config.view
+        camera = PybulletCamera(Intrinsics.from_fov(320, 240, math.radians(view.fov_deg)))
+        T = look_at(view.eye, view.target, view.up)
+        names = [n for n in world.scene.names if n not in ("floor", "table")]
+        before = camera.render(world.client, T).segmentation
+        robot_bodies = [b for b in (world.robot_id, world.pedestal_id) if b is not None]
+        for body in robot_bodies:
+            _, quat = p.getBasePositionAndOrientation(body, physicsClientId=world.client)
+            p.resetBasePositionAndOrientation(body, [100.0, 100.0, -100.0], quat, physicsClientId=world.client)
+        alone = camera.render(world.client, T).segmentation
+        hidden = {}
+        for obj in names:
+            seen_alone = int(world.scene.mask(alone, obj).sum())
+            assert seen_alone > 0, f"{name}: the view does not see {obj!r} even without the robot"
+            hidden[obj] = 1.0 - world.scene.mask(before, obj).sum() / seen_alone
+        worst = max(hidden, key=hidden.get)
+        assert hidden[worst] <= 0.05, (f"{robot} hides {hidden[worst]:.0%} of {worst!r} in the {name} view "
+                                       f"({ {k: round(v, 2) for k, v in hidden.items()} })")
+    finally:
+        world.close()
+
+
 def test_articulation_by_name(kitchen_client, cache):
     scene = build_scene(kitchen_client, "kitchen", seed=0, cache_dir=cache)
     assert scene.joint_names("microwave") == ["door_hinge"]

@@ -30,6 +30,7 @@ TABLE_WORDS = {"table"}
 MAX_OBJECT_SIZE_M = 10.0    # a perceived box larger than this along any axis is refused [m]
 MAX_OBJECT_RANGE_M = 100.0  # and so is an object (or point) farther than this from the base frame's origin [m]
 CLOUD_BOX_MARGIN_M = 0.05  # and a cloud whose extent is centred farther than this outside its box [m]
+BODY_LINK_M = 0.02  # a body is the largest piece of its object's points, less its doors, linked by steps this short [m]
 
 
 @dataclass(frozen=True)
@@ -274,13 +275,14 @@ class Scene:
 
     def _bare_body(self, obj: SceneObject) -> None:
         """An object segmented whole (its door included) gets a body of its own: its points less those of its
-        doors and drawers, boxed upright on their footprint's smallest rectangle, down to where it stands."""
+        doors and drawers — the largest piece of what is left, not the handle standing off an open door's outside
+        — boxed upright on their footprint's smallest rectangle, down to where it stands."""
         movable = [p for kind in ("door", "drawer") for p in obj.parts.get(kind, []) if p.points is not None]
         if "body" in obj.parts or not movable or obj.points is None:
             return
         moving = np.vstack([p.points for p in movable])
         near, _ = cKDTree(moving).query(obj.points, k=1, distance_upper_bound=0.015)
-        rest = obj.points[~np.isfinite(near)]
+        rest = _largest_piece(obj.points[~np.isfinite(near)], BODY_LINK_M)
         if len(rest) < 50:
             return
         angle = _footprint_angle(rest[:, :2])
@@ -363,3 +365,16 @@ class Scene:
                 "table": {"height": round(self.table.height, 4), "region_xy_min_max": r(self.table.region),
                           "estimated": self.table.estimated},
                 "workspace": {"min": r(self.workspace.lo), "max": r(self.workspace.hi)}}
+
+
+def _largest_piece(points: np.ndarray, link_m: float) -> np.ndarray:
+    """The largest set of ``points`` connected by steps of at most ``link_m`` [m]."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    if len(points) < 2:
+        return points
+    pairs = cKDTree(points).query_pairs(link_m, output_type="ndarray")
+    graph = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(len(points), len(points)))
+    _, labels = connected_components(graph, directed=False)
+    return points[labels == np.bincount(labels).argmax()]
