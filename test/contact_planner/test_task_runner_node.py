@@ -98,3 +98,15 @@ def test_a_grasp_the_arm_cannot_reach_is_replaced_by_the_next_proposal(ros, laun
     else:
         assert not result.success and result.failed_stage == "refine 1"
         assert result.message.count("refined, but") == 2 and "collides" in result.message
+
+
+def test_a_copy_of_a_refined_proposal_is_not_refined_again(ros, launch, tmp_path):
+    from contact_planner.run_requests import load_requests
+
+    result, _elapsed, _fb = run_task(ros, launch, tmp_path, fake_params={"unreachable": 1, "proposals": 3,
+                                                                         "same_proposals": True})
+    assert not result.success and result.failed_stage == "refine 1"
+    assert result.message.count("refined, but") == 1
+    assert "proposal 2: the contacts of proposal 1, not refined again" in result.message
+    assert "proposal 3: the contacts of proposal 1" in result.message
+    assert [c.service for c in load_requests(result.run_dir)].count("refine_grasp") == 1

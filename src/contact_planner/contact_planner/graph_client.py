@@ -14,7 +14,8 @@ predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's f
            object touched no lower than ``contact_clearance_m`` (or ``contact_clearance_fraction`` of its
            height, where less) above its lowest point
 refine     ``refine_grasp`` (wbr_node) on the best proposal whose grasp the arm can reach (an ``execute_grasp`` dry
-           run), the next one otherwise; the other objects (the table included) as the scene the hand keeps out of
+           run), the next one otherwise (skipping the copies of contacts already refined: ``same_contacts_m``);
+           the other objects (the table included) as the scene the hand keeps out of
 execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers, clear of the other
            objects (the scene cloud) and of the object on the way to it
 check      ``<sim>/get_object_states`` where the simulator runs (ground truth), else ``segment_objects`` again:
@@ -43,6 +44,7 @@ from tf2_msgs.msg import TFMessage
 from contact_common.conversions import (
     cloud_xyz_normals,
     matrix_to_pose,
+    point_msgs_to_array,
     points_to_cloud,
     pose_array_to_array,
     pose_to_matrix,
@@ -90,6 +92,9 @@ class GraphClientConfig:
     contact_clearance_m: float = 0.05
     contact_clearance_fraction: float = 0.4
     min_refine_s: float = 5.0  # a proposal after the first is refined only with this much of the stage left [s]
+    # A proposal whose contacts all lie this close to those of one already refined is not refined again (the
+    # network's samples often agree: ten proposals of one scene were six copies of the same contacts) [m].
+    same_contacts_m: float = 0.005
 
 
 def _wait(future: Any, timeout_s: float, what: str) -> Any:
@@ -115,6 +120,18 @@ def perceived_after_motion(world_robot: np.ndarray, truth_start: np.ndarray, tru
     body's that the object carries along)."""
     moved = invert_transform(world_robot) @ truth_now @ invert_transform(truth_start) @ world_robot
     return moved @ perceived_start
+
+
+def same_contacts(a: np.ndarray, b: np.ndarray, tolerance_m: float) -> bool:
+    """Whether two contact sets (k, 3) are the same contacts: as many, each within ``tolerance_m`` of a distinct
+    contact of the other (in any order)."""
+    if a.shape != b.shape:
+        return False
+    from scipy.optimize import linear_sum_assignment
+
+    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
+    rows, cols = linear_sum_assignment(d)
+    return bool(np.all(d[rows, cols] <= tolerance_m))
 
 
 def _checked(response: Any, what: str) -> Any:
@@ -257,10 +274,18 @@ class GraphClient:
         plan_obj = self._object(objects, subtask.object_id)
         scene = points_to_cloud(_other_points(objects, plan_obj), plan_obj.header.frame_id)
         failures = []
+        tried: list[np.ndarray] = []  # the contacts of the proposals refined so far
         deadline = time.monotonic() + timeout_s
         # Best proposal first; the next one when no grasp realises it, or when the arm cannot take the hand to
         # the grasp (an execute_grasp dry run: the wrench refinement knows the object, not the table under it).
         for i, proposal in enumerate(contacts["response"].heatmaps):
+            points = point_msgs_to_array(proposal.contact_points)
+            same = next((j for j, other in enumerate(tried)
+                         if same_contacts(points, other, self.config.same_contacts_m)), None)
+            tried.append(points)
+            if same is not None:
+                failures.append(f"proposal {i + 1}: the contacts of proposal {same + 1}, not refined again")
+                continue
             left = deadline - time.monotonic()
             if left <= 0.1 or (i and left < self.config.min_refine_s):  # one cut short keeps wbr_node busy
                 failures.append(f"proposals {i + 1}-{len(contacts['response'].heatmaps)}: not tried, "
