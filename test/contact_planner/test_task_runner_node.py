@@ -56,9 +56,11 @@ def test_a_task_runs_through_every_stage_and_writes_its_run(ros, launch, tmp_pat
     from contact_planner.run_requests import load_requests
 
     calls = load_requests(run)  # every stage's request, for replaying it offline
-    assert [c.service for c in calls] == ["get_object_states", "segment_objects", "decompose_task",
-                                          "plan_object_trajectory", "predict_contacts", "refine_grasp",
-                                          "execute_grasp", "get_object_states"]  # the proposal's dry run is not
+    assert [c.service for c in calls] == ["get_object_states", "segment_objects", "segment_objects",
+                                          "decompose_task", "plan_object_trajectory", "predict_contacts",
+                                          "refine_grasp", "execute_grasp", "get_object_states"]  # not the dry run
+    assert list(calls[1].request.prompts) == []  # the standing prompts, then every object and their parts
+    assert {"*", "cup door", "the handle of the cup door", "plate drawer"} <= set(calls[2].request.prompts)
     executed = [c for c in calls if c.service == "execute_grasp"]
     assert len(executed) == 1 and not executed[0].request.dry_run and executed[0].response.success
 

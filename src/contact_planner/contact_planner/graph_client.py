@@ -5,7 +5,8 @@ robot cell run the same code.
 =========  ==============================================================================================
 stage      call
 =========  ==============================================================================================
-segment    ``segment_objects`` (segmentation_node) with its standing prompts
+segment    ``segment_objects`` (segmentation_node) with its standing prompts, then with ``*`` and the
+           doors and drawers of every object found and their handles (``part_kinds``: what door tasks need)
 decompose  ``decompose_task`` (task_decomposer_node)
 plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud in its own frame, the other
            objects as obstacles (less the points within ``support_clearance_m`` of the object: its support),
@@ -64,9 +65,12 @@ from contact_interfaces.srv import (
 )
 from contact_planner.core.report import View
 from contact_planner.core.runner import StageFailure
+from contact_planner.core.task.lexicon import PART_WORDS
+from contact_planner.core.task.scene import TABLE_WORDS
 from contact_planner.run_requests import Call
 
 RETRY_S = 0.5  # pause between two asks of a service that is not ready yet
+ALL_OBJECTS = "*"  # segmentation_node's prompt for every object it finds
 HANDS = {"flexiv_leap": "leap_hand", "flexiv_allegro": "allegro_hand", "movo": "kg3_gripper"}
 
 
@@ -95,6 +99,8 @@ class GraphClientConfig:
     # A proposal whose contacts all lie this close to those of one already refined is not refined again (the
     # network's samples often agree: ten proposals of one scene were six copies of the same contacts) [m].
     same_contacts_m: float = 0.005
+    # The parts asked for after the whole objects (segment stage): per object, these and their handles.
+    part_kinds: tuple[str, ...] = ("door", "drawer")
 
 
 def _wait(future: Any, timeout_s: float, what: str) -> Any:
@@ -120,6 +126,43 @@ def perceived_after_motion(world_robot: np.ndarray, truth_start: np.ndarray, tru
     body's that the object carries along)."""
     moved = invert_transform(world_robot) @ truth_now @ invert_transform(truth_start) @ world_robot
     return moved @ perceived_start
+
+
+def part_prompts(labels: list[str], kinds: tuple[str, ...]) -> dict[str, str]:
+    """The part prompts for perceived objects → the part each needs found first ('' for none): per object (less
+    the table, and labels that name a part already) "<label> <kind>" and "the handle of the <label> <kind>" for
+    each of ``kinds`` (door, drawer)."""
+    out: dict[str, str] = {}
+    for label in labels:
+        words = set(label.replace("_", " ").split())
+        if words & TABLE_WORDS or words & PART_WORDS:
+            continue
+        name = label.replace("_", " ")
+        for kind in kinds:
+            out[f"{name} {kind}"] = ""
+            out[f"the handle of the {name} {kind}"] = f"{name} {kind}"
+    return out
+
+
+def distinct_parts(objects: list[Any], prompts: dict[str, str], same_m: float = 0.01) -> list[Any]:
+    """``objects`` (ObjectClouds answering "*" and ``prompts``) less the parts that are not parts: a prompt whose
+    detection is an object already there (pose and size within ``same_m``: a detector that matched "bread drawer"
+    to the bread), and a handle whose door or drawer was not found."""
+    kept: list[Any] = []
+    found: set[str] = set()
+
+    def box(o: Any) -> np.ndarray:
+        return np.array([o.pose.position.x, o.pose.position.y, o.pose.position.z, o.size.x, o.size.y, o.size.z])
+
+    for o in sorted(objects, key=lambda o: (o.label in prompts, bool(prompts.get(o.label)))):  # objects first
+        if o.label in prompts:
+            if prompts[o.label] and prompts[o.label] not in found:
+                continue
+            if any(np.abs(box(o) - box(k)).max() <= same_m for k in kept):
+                continue
+            found.add(o.label)
+        kept.append(o)
+    return kept
 
 
 def same_contacts(a: np.ndarray, b: np.ndarray, tolerance_m: float) -> bool:
@@ -205,7 +248,18 @@ class GraphClient:
     # ------------------------------------------------------------------------------------------- stages
 
     def segment(self, instruction: str, timeout_s: float) -> Any:
-        return self._call("segment_objects", SegmentObjects.Request(), timeout_s, retry_not_ready=True).objects
+        # Every object (the node's standing prompts), then again with the doors, drawers and handles of what was
+        # found: a door task needs the door and its handle as parts (the decomposer infers the hinge from them),
+        # and "every object" gives whole objects only.
+        deadline = time.monotonic() + timeout_s
+        whole = self._call("segment_objects", SegmentObjects.Request(), timeout_s, retry_not_ready=True).objects
+        prompts = part_prompts([o.label for o in whole.objects], self.config.part_kinds)
+        if not prompts:
+            return whole
+        request = SegmentObjects.Request(prompts=[ALL_OBJECTS, *prompts])
+        both = self._call("segment_objects", request, max(0.1, deadline - time.monotonic())).objects
+        both.objects = distinct_parts(list(both.objects), prompts)
+        return both
 
     def decompose(self, instruction: str, objects: Any, timeout_s: float):
         req = DecomposeTask.Request(instruction=instruction, objects=objects, robot=self.config.robot)
