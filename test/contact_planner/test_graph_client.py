@@ -4,7 +4,7 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from contact_planner.graph_client import distinct_parts, part_prompts, same_contacts
+from contact_planner.graph_client import distinct_parts, part_prompts, parts_of, same_contacts
 
 
 def test_same_contacts_in_any_order_within_the_tolerance():
@@ -40,3 +40,12 @@ def test_distinct_parts_drop_a_part_that_is_an_object_and_a_handle_without_its_d
                cloud("the handle of the cup door", (0.3, 0.0, 0.8), (0.02, 0.05, 0.06)), cloud("cup", (0.3, 0.0, 0.8))]
     kept = [o.label for o in distinct_parts(objects, prompts)]
     assert kept == ["microwave", "bread", "cup", "microwave door", "the handle of the microwave door"]
+
+
+def test_the_parts_that_move_with_an_object_are_those_named_after_it():
+    labels = ["microwave", "microwave door", "the handle of the microwave door", "fridge door", "cup"]
+    objects = SimpleNamespace(objects=[SimpleNamespace(id=f"o{i}", label=label) for i, label in enumerate(labels)])
+    door, microwave, cup = objects.objects[1], objects.objects[0], objects.objects[4]
+    assert [o.label for o in parts_of(objects, door)] == ["the handle of the microwave door"]
+    assert [o.label for o in parts_of(objects, microwave)] == ["microwave door", "the handle of the microwave door"]
+    assert parts_of(objects, cup) == []

@@ -8,8 +8,9 @@ stage      call
 segment    ``segment_objects`` (segmentation_node) with its standing prompts, then with ``*`` and the
            doors and drawers of every object found and their handles (``part_kinds``: what door tasks need)
 decompose  ``decompose_task`` (task_decomposer_node)
-plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud in its own frame, the other
-           objects as obstacles (less the points within ``support_clearance_m`` of the object: its support),
+plan       ``plan_object_trajectory`` (object_planner_node): the object's cloud with its parts' (a door's
+           handle) in its own frame, the other objects as obstacles (less the points within
+           ``support_clearance_m`` of those: its support),
            the sub-task's waypoints
 predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's first ``motion_horizon_m``, a whole
            object touched no lower than ``contact_clearance_m`` (or ``contact_clearance_fraction`` of its
@@ -112,10 +113,17 @@ def _wait(future: Any, timeout_s: float, what: str) -> Any:
     return future.result()
 
 
-def _other_points(objects: Any, obj: Any) -> np.ndarray:
-    """(N, 3) every perceived object's points but ``obj``'s (their frame)."""
-    others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id]
+def _other_points(objects: Any, obj: Any, also: frozenset[str] = frozenset()) -> np.ndarray:
+    """(N, 3) every perceived object's points but ``obj``'s and those of the ids in ``also`` (their frame)."""
+    others = [cloud_xyz_normals(o.cloud)[0] for o in objects.objects if o.id != obj.id and o.id not in also]
     return np.concatenate(others) if others else np.zeros((0, 3), np.float32)
+
+
+def parts_of(objects: Any, obj: Any) -> list[Any]:
+    """The perceived parts that move with ``obj``: those whose label names it as their owner ("the handle of the
+    microwave door" of "microwave door", "microwave door" of "microwave")."""
+    return [o for o in objects.objects if o.id != obj.id and obj.label in o.label
+            and set(o.label.replace("_", " ").split()) & PART_WORDS]
 
 
 def perceived_after_motion(world_robot: np.ndarray, truth_start: np.ndarray, truth_now: np.ndarray,
@@ -279,13 +287,17 @@ class GraphClient:
                                               "not planned as rigid trajectories yet")
         obj = self._object(objects, subtask.object_id)
         points, normals = cloud_xyz_normals(obj.cloud)
+        # What moves: the object and its parts (a door carries its handle); the rest is in the way, less what the
+        # moving points rest on or lean against (a door's frame in its body, the table under a cup).
+        parts = parts_of(objects, obj)
+        moving = np.concatenate([points, *(cloud_xyz_normals(o.cloud)[0] for o in parts)])
         t_obj = pose_to_matrix(obj.pose)
-        local = transform_points(invert_transform(t_obj), points)
-        obstacles = _other_points(objects, obj)
-        if len(obstacles):  # what the object rests on or leans against is touching it, not in its way
-            near, _ = cKDTree(points).query(obstacles, distance_upper_bound=self.config.support_clearance_m)
+        local = transform_points(invert_transform(t_obj), moving)
+        obstacles = _other_points(objects, obj, frozenset(o.id for o in parts))
+        if len(obstacles):
+            near, _ = cKDTree(moving).query(obstacles, distance_upper_bound=self.config.support_clearance_m)
             obstacles = obstacles[~np.isfinite(near)]
-        every = np.concatenate([points, obstacles, pose_array_to_array(subtask.waypoints)[:, :3]])
+        every = np.concatenate([moving, obstacles, pose_array_to_array(subtask.waypoints)[:, :3]])
         lo, hi = every.min(axis=0) - self.config.workspace_margin_m, every.max(axis=0) + self.config.workspace_margin_m
         frame = obj.header.frame_id
         req = PlanObjectTrajectory.Request()
