@@ -108,6 +108,23 @@ def test_the_opened_door_is_where_the_simulator_puts_it(kitchen_sim):
     assert np.linalg.norm(planned[:2] - seen.position[:2]) < 0.03  # box centres; a single view sees part of it
 
 
+def test_completion_leaves_the_parts_as_seen(kitchen_sim):
+    # The task graph completes every cloud by symmetry (grasps from behind need the back of an object); a door's
+    # hidden half is inside its body, and a completed door grew a back face there that the refinement reached for.
+    from contact_perception.core.cloud import CloudParams, RgbdFrame
+    from contact_perception.core.pipeline import Perception
+
+    f = kitchen_sim.camera.render(kitchen_sim.client, kitchen_sim.T)
+    frame = RgbdFrame(f.rgb, f.depth_m.astype(np.float32), kitchen_sim.camera.intrinsics, kitchen_sim.T,
+                      segmentation=f.segmentation)
+    prompts = ["microwave door", "the handle of the microwave door", "cup"]
+    seen, completed = (Perception(kitchen_sim.backend, CloudParams(completion=c)).run(frame, prompts).objects
+                       for c in ("none", "symmetric"))
+    for a, b in zip(seen[:2], completed[:2], strict=True):
+        assert np.array_equal(a.cloud.points, b.cloud.points), a.label
+    assert not np.array_equal(seen[2].cloud.points, completed[2].cloud.points)  # the cup is completed
+
+
 def test_the_rope_letter_lies_on_the_table_where_the_rope_is(cache):
     sim = Sim("rope", cache)
     try:

@@ -290,13 +290,25 @@ class GraphClient:
         # What moves: the object and its parts (a door carries its handle); the rest is in the way, less what the
         # moving points rest on or lean against (a door's frame in its body, the table under a cup).
         parts = parts_of(objects, obj)
-        moving = np.concatenate([points, *(cloud_xyz_normals(o.cloud)[0] for o in parts)])
+        clouds = [(points, normals), *(cloud_xyz_normals(o.cloud) for o in parts)]
+        moving, moving_normals = np.concatenate([c[0] for c in clouds]), np.concatenate([c[1] for c in clouds])
+        # The sub-task's part (a door's handle), where perceived: where the hand may touch (predict's region).
+        owner = np.repeat(np.arange(len(clouds)), [len(c[0]) for c in clouds])
+        part = next((k + 1 for k, o in enumerate(parts) if subtask.part and o.label == subtask.part), None)
         t_obj = pose_to_matrix(obj.pose)
         local = transform_points(invert_transform(t_obj), moving)
-        obstacles = _other_points(objects, obj, frozenset(o.id for o in parts))
+        ignored = {o.id for o in parts}
+        if subtask.object_type == "articulated":
+            # A door or drawer moves on its joint, so its own body is not in its way (the hinge is inferred from
+            # one view: centimetres off, the arc grazes the body's frame), nor is what the body stands on, which
+            # its bottom edge sweeps a few millimetres above.
+            ignored |= {o.id for o in objects.objects if o.id != obj.id and obj in parts_of(objects, o)}
+        obstacles = _other_points(objects, obj, frozenset(ignored))
         if len(obstacles):
             near, _ = cKDTree(moving).query(obstacles, distance_upper_bound=self.config.support_clearance_m)
             obstacles = obstacles[~np.isfinite(near)]
+            if subtask.object_type == "articulated":  # the base frame's z is up (REP 103)
+                obstacles = obstacles[obstacles[:, 2] > moving[:, 2].min() + self.config.support_clearance_m]
         every = np.concatenate([moving, obstacles, pose_array_to_array(subtask.waypoints)[:, :3]])
         lo, hi = every.min(axis=0) - self.config.workspace_margin_m, every.max(axis=0) + self.config.workspace_margin_m
         frame = obj.header.frame_id
@@ -310,7 +322,9 @@ class GraphClient:
         req.workspace_max.x, req.workspace_max.y, req.workspace_max.z = (float(v) for v in hi)
         req.planning_time = float(min(5.0, 0.5 * timeout_s))
         res = self._call("plan_object_trajectory", req, timeout_s)
-        return {"object": obj, "points": points, "normals": normals, "response": res}
+        cloud = obj.cloud if not parts else points_to_cloud(moving, frame, normals=moving_normals)
+        return {"object": obj, "points": moving, "normals": moving_normals, "cloud": cloud, "parts": parts,
+                "part_mask": None if part is None else owner == part, "response": res}
 
     def _motion_delta(self, trajectory: Any) -> Any:
         poses = [pose_to_matrix(p) for p in trajectory.poses]
@@ -325,10 +339,12 @@ class GraphClient:
                                       num_samples=self.config.num_samples, max_contacts=self.config.max_contacts,
                                       seed=self.config.seed)
         req.header = obj.header
-        req.object_cloud = obj.cloud
+        req.object_cloud = plan["cloud"]  # the object with its parts (a door with its handle)
         req.target_pose_delta = self._motion_delta(plan["response"].trajectory)
         height = plan["points"][:, 2] - plan["points"][:, 2].min()  # the base frame's z is up (REP 103)
-        if not subtask.part:
+        if plan["part_mask"] is not None:
+            req.region_mask = plan["part_mask"].astype(np.uint8).tobytes()
+        elif not subtask.part:
             floor = min(self.config.contact_clearance_m, self.config.contact_clearance_fraction * height.max())
             req.region_mask = (height >= floor).astype(np.uint8).tobytes()
         res = self._call("predict_contacts", req, timeout_s)
@@ -337,8 +353,9 @@ class GraphClient:
         return {"points": plan["points"], "response": res, "plan": plan}
 
     def refine(self, subtask: Any, objects: Any, contacts: Any, timeout_s: float) -> Any:
-        plan_obj = self._object(objects, subtask.object_id)
-        scene = points_to_cloud(_other_points(objects, plan_obj), plan_obj.header.frame_id)
+        plan_obj, plan = self._object(objects, subtask.object_id), contacts["plan"]
+        moving_ids = frozenset(o.id for o in plan["parts"])
+        scene = points_to_cloud(_other_points(objects, plan_obj, moving_ids), plan_obj.header.frame_id)
         failures = []
         tried: list[np.ndarray] = []  # the contacts of the proposals refined so far
         deadline = time.monotonic() + timeout_s
@@ -359,10 +376,11 @@ class GraphClient:
                 break
             req = RefineGrasp.Request(hand=self.hand, proposal=proposal, method="wbr", seed=self.config.seed)
             req.header = plan_obj.header
-            req.object_cloud = plan_obj.cloud
+            req.object_cloud = plan["cloud"]
             req.scene_cloud = scene  # the hand stays out of the table and the neighbours
             try:
-                grasp = {"proposal": proposal, "object": plan_obj, "response": self._call("refine_grasp", req, left)}
+                grasp = {"proposal": proposal, "object": plan_obj, "points": plan["points"],
+                         "response": self._call("refine_grasp", req, left)}
             except StageFailure as exc:
                 if exc.code != "NO_FEASIBLE_GRASP":
                     raise
@@ -395,7 +413,8 @@ class GraphClient:
         # itself on the way to the pre-grasp pose.
         frame = plan["object"].header.frame_id
         goal.object_cloud = points_to_cloud(plan["points"], frame)
-        goal.scene_cloud = points_to_cloud(_other_points(objects, plan["object"]), frame)
+        goal.scene_cloud = points_to_cloud(_other_points(objects, plan["object"],
+                                                         frozenset(o.id for o in plan["parts"])), frame)
 
         def feedback(msg: Any) -> None:
             if msg.feedback.phase not in ("", "plan") and not dry_run:
@@ -505,7 +524,7 @@ class GraphClient:
                 "forces": np.array([[f.x, f.y, f.z] for f in best.contact_forces]).reshape(-1, 3)})]
         if stage == "refine":
             r = result["response"]
-            points, _ = cloud_xyz_normals(result["object"].cloud)
+            points = result["points"]
             palm = np.array([r.palm_pose.position.x, r.palm_pose.position.y, r.palm_pose.position.z])
             return [View("grasp", "refined grasp", {
                 "points": points, "fingertips": np.array([[p.x, p.y, p.z] for p in r.fingertip_points]),

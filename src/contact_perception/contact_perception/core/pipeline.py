@@ -9,7 +9,7 @@ be measured); bad frames raise ``ContactError(SENSOR_DATA_INVALID)`` from :func:
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 
 from contact_common.errors import ContactError
 from contact_perception.core.backend import Backend
@@ -22,7 +22,7 @@ from contact_perception.core.cloud import (
     check_frame,
     mask_to_cloud,
 )
-from contact_perception.core.prompts import ALL, parse_prompt
+from contact_perception.core.prompts import ALL, PART_WORDS, parse_prompt
 
 
 @dataclass
@@ -75,8 +75,12 @@ class Perception:
             result.notes += seg.notes
             used: dict[str, int] = {}
             measured: set[str] = set()
+            # A part (a door, a handle) is not completed: its hidden half lies in the body it belongs to, and a
+            # mirrored door grew a back face inside the microwave that the grasp then reached for.
+            as_seen = replace(self.cloud, completion="none")
             for det in seg.detections:
-                cloud, why = mask_to_cloud(frame, det.region, self.cloud, result.timer)
+                part = det.prompt != ALL and bool(set(parse_prompt(det.prompt).words) & PART_WORDS)
+                cloud, why = mask_to_cloud(frame, det.region, as_seen if part else self.cloud, result.timer)
                 if cloud is None:
                     result.notes.append(f"{det.label!r} ({det.key}) seen but not measurable: {why}")
                     continue

@@ -28,6 +28,9 @@ _STOP = {
     "standing", "sitting",
 }  # fmt: skip
 GENERIC = {"object", "thing", "item", "stuff", "piece", "part", "shape"}
+# Words that name a part of something (a door of a microwave, the handle of a cup): its hidden side faces the
+# body it belongs to, not open space.
+PART_WORDS = frozenset({"door", "drawer", "handle", "lid", "knob"})
 
 COLOURS = ("red", "orange", "yellow", "green", "blue", "purple", "pink", "brown", "white", "grey", "black")
 _COLOUR_SYNONYMS = {
