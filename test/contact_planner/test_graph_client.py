@@ -2,19 +2,21 @@
 
 from types import SimpleNamespace
 
-import numpy as np
-
-from contact_planner.graph_client import distinct_parts, part_prompts, parts_of, same_contacts
+from contact_planner.graph_client import contact_set, distinct_parts, part_prompts, parts_of
 
 
-def test_same_contacts_in_any_order_within_the_tolerance():
-    a = np.array([[0.0, 0.0, 0.0], [0.05, 0.0, 0.0], [0.0, 0.05, 0.0]])
-    assert same_contacts(a, a[[2, 0, 1]] + 0.002, 0.005)
-    assert not same_contacts(a, a + np.array([0.006, 0.0, 0.0]), 0.005)
-    assert not same_contacts(a, a[:2], 0.005)  # as many contacts, or not the same
-    # Each contact has its own partner: two contacts near one of the other set's are not that set.
-    b = np.array([[0.0, 0.0, 0.0], [0.001, 0.0, 0.0], [0.0, 0.05, 0.0]])
-    assert not same_contacts(a, b, 0.005)
+def proposal(indices=(), points=()):
+    from geometry_msgs.msg import Point
+
+    return SimpleNamespace(contact_indices=list(indices), contact_points=[Point(x=x, y=y, z=z) for x, y, z in points])
+
+
+def test_a_contact_set_is_its_cloud_indices_in_any_order_or_else_its_points():
+    assert contact_set(proposal([4, 1, 9])) == contact_set(proposal([9, 4, 1]))
+    assert contact_set(proposal([4, 1, 9])) != contact_set(proposal([4, 1, 8]))
+    a = [(0.0, 0.0, 0.0), (0.05, 0.0, 0.0)]
+    assert contact_set(proposal(points=a)) == contact_set(proposal(points=a[::-1]))
+    assert contact_set(proposal(points=a)) != contact_set(proposal(points=[(0.0, 0.0, 0.002), (0.05, 0.0, 0.0)]))
 
 
 def cloud(label: str, xyz=(0.0, 0.0, 0.0), size=(0.1, 0.1, 0.1)):

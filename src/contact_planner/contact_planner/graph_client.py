@@ -16,7 +16,7 @@ predict    ``predict_contacts`` (heatmap_node): the motion of the trajectory's f
            object touched no lower than ``contact_clearance_m`` (or ``contact_clearance_fraction`` of its
            height, where less) above its lowest point
 refine     ``refine_grasp`` (wbr_node) on the best proposal whose grasp the arm can reach (an ``execute_grasp`` dry
-           run), the next one otherwise (skipping the copies of contacts already refined: ``same_contacts_m``);
+           run), the next one otherwise (skipping the copies of a contact set already refined);
            the other objects (the table included) as the scene the hand keeps out of
 execute    ``execute_grasp`` action (grasp_executor_node): arm + hand trajectories on the drivers, clear of the other
            objects (the scene cloud) and of the object on the way to it
@@ -97,9 +97,6 @@ class GraphClientConfig:
     contact_clearance_m: float = 0.05
     contact_clearance_fraction: float = 0.4
     min_refine_s: float = 5.0  # a proposal after the first is refined only with this much of the stage left [s]
-    # A proposal whose contacts all lie this close to those of one already refined is not refined again (the
-    # network's samples often agree: ten proposals of one scene were six copies of the same contacts) [m].
-    same_contacts_m: float = 0.005
     # The parts asked for after the whole objects (segment stage): per object, these and their handles.
     part_kinds: tuple[str, ...] = ("door", "drawer")
 
@@ -173,16 +170,14 @@ def distinct_parts(objects: list[Any], prompts: dict[str, str], same_m: float = 
     return kept
 
 
-def same_contacts(a: np.ndarray, b: np.ndarray, tolerance_m: float) -> bool:
-    """Whether two contact sets (k, 3) are the same contacts: as many, each within ``tolerance_m`` of a distinct
-    contact of the other (in any order)."""
-    if a.shape != b.shape:
-        return False
-    from scipy.optimize import linear_sum_assignment
-
-    d = np.linalg.norm(a[:, None, :] - b[None, :, :], axis=2)
-    rows, cols = linear_sum_assignment(d)
-    return bool(np.all(d[rows, cols] <= tolerance_m))
+def contact_set(proposal: Any) -> tuple:
+    """A proposal's contacts as a comparable key: its contact points' indices into the object cloud (in any order),
+    or the points themselves where it names none. Two proposals with one key are refined alike; contacts a few
+    millimetres apart are not the same (the finger assignment, hence the grasp, can differ)."""
+    if len(proposal.contact_indices):
+        return ("indices", tuple(sorted(int(i) for i in proposal.contact_indices)))
+    points = point_msgs_to_array(proposal.contact_points)
+    return ("points", tuple(sorted(tuple(np.round(p, 6)) for p in points)))
 
 
 def _checked(response: Any, what: str) -> Any:
@@ -357,15 +352,14 @@ class GraphClient:
         moving_ids = frozenset(o.id for o in plan["parts"])
         scene = points_to_cloud(_other_points(objects, plan_obj, moving_ids), plan_obj.header.frame_id)
         failures = []
-        tried: list[np.ndarray] = []  # the contacts of the proposals refined so far
+        tried: list[tuple] = []  # the contact sets of the proposals refined so far
         deadline = time.monotonic() + timeout_s
         # Best proposal first; the next one when no grasp realises it, or when the arm cannot take the hand to
         # the grasp (an execute_grasp dry run: the wrench refinement knows the object, not the table under it).
         for i, proposal in enumerate(contacts["response"].heatmaps):
-            points = point_msgs_to_array(proposal.contact_points)
-            same = next((j for j, other in enumerate(tried)
-                         if same_contacts(points, other, self.config.same_contacts_m)), None)
-            tried.append(points)
+            key = contact_set(proposal)
+            same = tried.index(key) if key in tried else None
+            tried.append(key)
             if same is not None:
                 failures.append(f"proposal {i + 1}: the contacts of proposal {same + 1}, not refined again")
                 continue
