@@ -32,7 +32,8 @@ def run(script: str, *args: str, cwd: Path, env) -> subprocess.CompletedProcess:
 def test_plan_waypoints_segments_and_plans(fake_graph, ros_env, tmp_path):
     result = run("plan_waypoints.py", "--object", "cup", cwd=tmp_path, env=ros_env)
     assert result.returncode == 0, result.stdout + result.stderr
-    assert result.stdout.startswith("cup: 11 poses")
+    # The middleware may log to stdout too (Fast DDS: a shared-memory port it could not lock, on a busy machine).
+    assert any(line.startswith("cup: 11 poses") for line in result.stdout.splitlines()), result.stdout
 
 
 def test_plan_waypoints_names_a_missing_object(fake_graph, ros_env, tmp_path):

@@ -197,9 +197,14 @@ def test_clock_follows_bag_time(ros, launch, source_bag):
     from rosgraph_msgs.msg import Clock
 
     clock = ros.subscribe(Clock, "/clock", qos=100)
-    _chatter, player = _play_chatter(ros, launch, source_bag, "/clock_chatter", "--clock", "50")
-    ticks = clock.wait_for(10, timeout=PROCESS_TIMEOUT_S)
+    chatter, player = _play_chatter(ros, launch, source_bag, "/clock_chatter", "--clock", "50")
+    # Over the whole playback: while the player waits for its subscribers, its clock stands at the bag's start
+    # (the first ten ticks were all one instant on a loaded machine).
+    chatter.wait_for(150, timeout=PROCESS_TIMEOUT_S)
     _finish(player)
+    end = chatter.stamps_ns[-1]  # the ticks received while the bag's messages played
+    received = clock.wait_for(10, timeout=PROCESS_TIMEOUT_S)
+    ticks = [m for m, t in zip(received, clock.stamps_ns, strict=False) if t <= end]
     stamps = [m.clock.sec * 10**9 + m.clock.nanosec for m in ticks]
     assert stamps == sorted(stamps)
     assert all(T0_NS <= s <= T0_NS + int(DURATION_S * 1e9) for s in stamps)
