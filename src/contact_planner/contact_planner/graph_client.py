@@ -66,7 +66,7 @@ from contact_interfaces.srv import (
 )
 from contact_planner.core.report import View
 from contact_planner.core.runner import StageFailure
-from contact_planner.core.task.lexicon import PART_WORDS
+from contact_planner.core.task.lexicon import PART_WORDS, name_words
 from contact_planner.core.task.scene import TABLE_WORDS
 from contact_planner.run_requests import Call
 
@@ -119,8 +119,9 @@ def _other_points(objects: Any, obj: Any, also: frozenset[str] = frozenset()) ->
 def parts_of(objects: Any, obj: Any) -> list[Any]:
     """The perceived parts that move with ``obj``: those whose label names it as their owner ("the handle of the
     microwave door" of "microwave door", "microwave door" of "microwave")."""
-    return [o for o in objects.objects if o.id != obj.id and obj.label in o.label
-            and set(o.label.replace("_", " ").split()) & PART_WORDS]
+    own = set(name_words(obj.label))
+    return [o for o in objects.objects if o.id != obj.id and (words := set(name_words(o.label))) >= own
+            and (words - own) & PART_WORDS]
 
 
 def perceived_after_motion(world_robot: np.ndarray, truth_start: np.ndarray, truth_now: np.ndarray,
@@ -139,10 +140,10 @@ def part_prompts(labels: list[str], kinds: tuple[str, ...]) -> dict[str, str]:
     each of ``kinds`` (door, drawer)."""
     out: dict[str, str] = {}
     for label in labels:
-        words = set(label.replace("_", " ").split())
-        if words & TABLE_WORDS or words & PART_WORDS:
+        words = name_words(label)
+        if set(words) & (TABLE_WORDS | PART_WORDS):
             continue
-        name = label.replace("_", " ")
+        name = " ".join(words)
         for kind in kinds:
             out[f"{name} {kind}"] = ""
             out[f"the handle of the {name} {kind}"] = f"{name} {kind}"
@@ -318,8 +319,9 @@ class GraphClient:
         req.planning_time = float(min(5.0, 0.5 * timeout_s))
         res = self._call("plan_object_trajectory", req, timeout_s)
         cloud = obj.cloud if not parts else points_to_cloud(moving, frame, normals=moving_normals)
-        return {"object": obj, "points": moving, "normals": moving_normals, "cloud": cloud, "parts": parts,
-                "part_mask": None if part is None else owner == part, "response": res}
+        return {"object": obj, "points": moving, "normals": moving_normals, "cloud": cloud,
+                "moving_ids": frozenset(o.id for o in parts), "part_mask": None if part is None else owner == part,
+                "response": res}
 
     def _motion_delta(self, trajectory: Any) -> Any:
         poses = [pose_to_matrix(p) for p in trajectory.poses]
@@ -348,9 +350,9 @@ class GraphClient:
         return {"points": plan["points"], "response": res, "plan": plan}
 
     def refine(self, subtask: Any, objects: Any, contacts: Any, timeout_s: float) -> Any:
-        plan_obj, plan = self._object(objects, subtask.object_id), contacts["plan"]
-        moving_ids = frozenset(o.id for o in plan["parts"])
-        scene = points_to_cloud(_other_points(objects, plan_obj, moving_ids), plan_obj.header.frame_id)
+        plan = contacts["plan"]
+        plan_obj = plan["object"]
+        scene = points_to_cloud(_other_points(objects, plan_obj, plan["moving_ids"]), plan_obj.header.frame_id)
         failures = []
         tried: list[tuple] = []  # the contact sets of the proposals refined so far
         deadline = time.monotonic() + timeout_s
@@ -407,8 +409,7 @@ class GraphClient:
         # itself on the way to the pre-grasp pose.
         frame = plan["object"].header.frame_id
         goal.object_cloud = points_to_cloud(plan["points"], frame)
-        goal.scene_cloud = points_to_cloud(_other_points(objects, plan["object"],
-                                                         frozenset(o.id for o in plan["parts"])), frame)
+        goal.scene_cloud = points_to_cloud(_other_points(objects, plan["object"], plan["moving_ids"]), frame)
 
         def feedback(msg: Any) -> None:
             if msg.feedback.phase not in ("", "plan") and not dry_run:

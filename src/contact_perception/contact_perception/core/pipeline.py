@@ -78,9 +78,10 @@ class Perception:
             # A part (a door, a handle) is not completed: its hidden half lies in the body it belongs to, and a
             # mirrored door grew a back face inside the microwave that the grasp then reached for.
             as_seen = replace(self.cloud, completion="none")
+            parts = {p.text for p in parsed if not p.everything and set(p.words) & PART_WORDS}
             for det in seg.detections:
-                part = det.prompt != ALL and bool(set(parse_prompt(det.prompt).words) & PART_WORDS)
-                cloud, why = mask_to_cloud(frame, det.region, as_seen if part else self.cloud, result.timer)
+                params = as_seen if det.prompt in parts else self.cloud
+                cloud, why = mask_to_cloud(frame, det.region, params, result.timer)
                 if cloud is None:
                     result.notes.append(f"{det.label!r} ({det.key}) seen but not measurable: {why}")
                     continue
