@@ -314,7 +314,10 @@ def test_leap_command_never_waits_for_a_read_in_flight(leap):
         assert backend.polls == polls and reading(), "command() returned only after the read in flight ended"
     target = 2048 + round(0.5 / (2 * math.pi / 4096))
     wait_until(lambda: bus.register(5, "goal_position") == target, what="the queued write")
-    assert [p.instruction for p in bus.instructions()][:2] == [INST_SYNC_READ, INST_SYNC_WRITE]
+    # The write goes out before the next poll: at most the read in flight precedes it (on a loaded machine the
+    # poll thread can still hold the hand's lock over a reply it got before the log was cleared).
+    log = [p.instruction for p in bus.instructions()]
+    assert INST_SYNC_WRITE in log and log[:log.index(INST_SYNC_WRITE)].count(INST_SYNC_READ) <= 1, log
     assert backend.writes >= 1
 
 
